@@ -3,7 +3,8 @@
 Each iteration draws ``episodes_per_agent`` temperatures from the teacher's Gamma(k, 1000); the
 adversary's episodes use them in order, then the protagonist's episodes reuse the same ones. The
 temperature is appended to both agents' observations (``TemperatureEnv``) and is the adversary's
-per-sample entropy coefficient (``UACERSAC(ent_coef="observation")``). After each protagonist phase
+per-sample entropy coefficient (``UACERSAC(ent_coef="observation")``, or SB3's ``SAC`` with
+``ObservationTemperaturePolicy``). After each protagonist phase
 the pairs (temperature, discounted protagonist return) go to the teacher, which moves k towards
 1 every 30 records when the protagonist is good enough (see ``QARLTemperatureTeacher``).
 """
@@ -16,6 +17,7 @@ import numpy as np
 
 from sb3_uacer.adversarial.methods import METHODS, RARL, Phase
 from sb3_uacer.adversarial.qarl_teacher import PERFORMANCE_LOWER_BOUNDS, QARLTemperatureTeacher
+from sb3_uacer.common.observation_temperature import uses_observation_temperature
 from sb3_uacer.envs.temperature import TemperatureEnv
 
 if TYPE_CHECKING:
@@ -61,10 +63,11 @@ class QARL(RARL):
                     f"QARL appends the temperature to both observations: build the {agent}'s view on "
                     "TemperatureEnv, e.g. ProtagonistView(lambda: TemperatureEnv(make_shared_env(task)))"
                 )
-        if not getattr(trainer.adversary, "temperature_from_observation", False):
+        if not uses_observation_temperature(trainer.adversary):
             raise ValueError(
                 "QARL's adversary takes its entropy temperature from the observation: use "
-                "UACERSAC(..., ent_coef='observation') for the adversary"
+                "UACERSAC(..., ent_coef='observation') or SB3's SAC(ObservationTemperaturePolicy, ..., "
+                "ent_coef=1.0) for the adversary"
             )
         if self.teacher is None:
             self.teacher = self._make_teacher(trainer.protagonist_view.shared_env.task_name)

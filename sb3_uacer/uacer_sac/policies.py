@@ -10,9 +10,10 @@ from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.sac.policies import Actor
 from torch import nn
 
+from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.common.torch_layers import ACTIVATIONS, EnsembleMLP, draw_activations
 
 DEFAULT_NET_ARCH = [256, 256, 256]
@@ -78,7 +79,7 @@ class EnsembleCritic(BaseModel):
         return self.q_networks(th.cat([features, actions], dim=1), detach_weights=detach_weights)
 
 
-class UACERPolicy(SACPolicy):
+class UACERPolicy(ActorChoicePolicy):
     """SAC's policy (actor, critic, target critic) with an ``EnsembleCritic`` of K critics.
 
     Defaults follow the paper: K = 5, 3 x 256 hidden layers for actor and critics, and diverse
@@ -93,7 +94,8 @@ class UACERPolicy(SACPolicy):
     :param critic_activations: the per-critic activation names (K lists of one name per hidden
         layer); ``None`` draws them when ``diversity`` is on
     :param init_noise: spread of the per-critic initialisation scale when ``diversity`` is on
-    Other parameters are those of SB3's ``SACPolicy``.
+    Other parameters are those of ``ActorChoicePolicy`` (the actor's class and optimiser) and SB3's
+    ``SACPolicy``.
     """
 
     critic: EnsembleCritic
@@ -120,6 +122,10 @@ class UACERPolicy(SACPolicy):
         diversity: bool = True,
         critic_activations: list[list[str]] | None = None,
         init_noise: float = 0.1,
+        actor_class: type[Actor] = Actor,
+        actor_kwargs: dict[str, Any] | None = None,
+        actor_optimizer_class: type[th.optim.Optimizer] | None = None,
+        actor_optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if isinstance(n_critics, bool) or not isinstance(n_critics, int) or n_critics < 2:
             raise ValueError(
@@ -156,6 +162,10 @@ class UACERPolicy(SACPolicy):
             optimizer_kwargs=optimizer_kwargs,
             n_critics=n_critics,
             share_features_extractor=share_features_extractor,
+            actor_class=actor_class,
+            actor_kwargs=actor_kwargs,
+            actor_optimizer_class=actor_optimizer_class,
+            actor_optimizer_kwargs=actor_optimizer_kwargs,
         )
 
     @staticmethod

@@ -16,6 +16,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
+from sb3_uacer.common.observation_temperature import ObservationTemperatureActor
 from sb3_uacer.uacer_sac.policies import EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
@@ -155,13 +156,15 @@ class UACERSAC(SAC):
             self.aggregation = make_aggregation(self.aggregation, **(self.aggregation_kwargs or {}))
         self.temperature_from_observation = self.ent_coef == "observation"
         if self.temperature_from_observation:
-            space = self.observation_space
-            if not (isinstance(space, spaces.Box) and len(space.shape) == 1 and space.low[-1] >= 0):
+            # SAC's coefficient fixed at 1 times an actor that weights log pi by the observed temperature
+            actor_class = self.policy_kwargs.get("actor_class", ObservationTemperatureActor)
+            if not issubclass(actor_class, ObservationTemperatureActor):
                 raise ValueError(
-                    "ent_coef='observation' needs a 1-D Box observation whose last component (the "
-                    f"temperature) is >= 0, got {space}"
+                    "ent_coef='observation' needs an ObservationTemperatureActor (or a subclass), got "
+                    f"policy_kwargs actor_class={actor_class!r}"
                 )
-            self.ent_coef = 0.0  # SAC's setup then makes no temperature optimiser
+            self.policy_kwargs = {**self.policy_kwargs, "actor_class": actor_class}
+            self.ent_coef = 1.0
             super()._setup_model()
             self.ent_coef = "observation"
         else:
@@ -228,17 +231,12 @@ class UACERSAC(SAC):
                 self.actor.reset_noise()
 
             actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
-            if self.temperature_from_observation:
-                ent_coef = replay_data.observations[:, -1]
-                next_ent_coef = replay_data.next_observations[:, -1]
-            else:
-                ent_coef = self._ent_coef_step(log_prob) if update_actor else self._current_ent_coef()
-                next_ent_coef = ent_coef
+            ent_coef = self._ent_coef_step(log_prob) if update_actor else self._current_ent_coef()
 
             with th.no_grad():
                 next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
                 next_q_members = self.critic_target(replay_data.next_observations, next_actions)
-                next_value = self.aggregation(next_q_members, progress) - next_ent_coef * next_log_prob
+                next_value = self.aggregation(next_q_members, progress) - ent_coef * next_log_prob
                 target_q = (
                     replay_data.rewards.flatten() + (1 - replay_data.dones.flatten()) * discounts * next_value
                 )
@@ -272,7 +270,9 @@ class UACERSAC(SAC):
                         critic_loss,
                         q_members.mean(),
                         next_q_members.std(dim=0).mean(),
-                        ent_coef.mean(),
+                        (
+                            replay_data.observations[:, -1] if self.temperature_from_observation else ent_coef
+                        ).mean(),
                     ]
                 )
             self._n_stat_steps += 1

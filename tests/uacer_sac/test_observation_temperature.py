@@ -6,10 +6,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.sac.policies import Actor
 
 from sb3_uacer import UACERSAC
+from sb3_uacer.common.observation_temperature import (
+    ObservationTemperaturePolicy,
+    uses_observation_temperature,
+)
 from sb3_uacer.envs import ProtagonistView, make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
 
@@ -50,7 +56,7 @@ def test_per_sample_temperatures_reach_the_target_and_the_actor_loss() -> None:
     model.replay_buffer.sample = lambda batch_size, env=None: batch
     model.replay_buffer.size = lambda: 4
     action = th.zeros(4, 1, requires_grad=True)
-    model.actor.action_log_prob = lambda obs: (action, th.full((obs.shape[0],), log_prob))
+    model.actor.action_dist.log_prob_from_params = lambda mean, log_std: (action, th.full((4,), log_prob))
     model.set_training_progress(progress)
     model.train(gradient_steps=1, batch_size=4)
     model._record_train_stats()
@@ -87,8 +93,55 @@ def test_observation_temperature_trains_saves_and_loads(tmp_path: Path) -> None:
 
 
 def test_observation_temperature_needs_a_nonnegative_last_component() -> None:
-    with pytest.raises(ValueError, match=r"ent_coef='observation' needs a 1-D Box observation whose last"):
+    match = r"a temperature read from the observation needs a 1-D Box observation whose last component"
+    with pytest.raises(ValueError, match=match):
         UACERSAC("MlpPolicy", "Pendulum-v1", ent_coef="observation")
+    with pytest.raises(ValueError, match=match):
+        SAC(ObservationTemperaturePolicy, "Pendulum-v1", ent_coef=1.0)
+    with pytest.raises(ValueError, match=r"ent_coef='observation' needs an ObservationTemperatureActor"):
+        UACERSAC("MlpPolicy", view(), ent_coef="observation", policy_kwargs=dict(actor_class=Actor))
+
+
+def test_sb3_sac_takes_the_per_sample_temperature_through_the_same_actor() -> None:
+    values, reward, gamma, log_prob = [1.0, 2.0], 0.5, 0.9, -1.3
+    alphas = th.tensor([0.1, 0.2, 0.3, 0.4])
+    next_alphas = th.tensor([0.1, 0.2, 0.3, 0.5])
+    model = SAC(
+        ObservationTemperaturePolicy,
+        view(),
+        ent_coef=1.0,
+        gamma=gamma,
+        learning_rate=0.0,
+        policy_kwargs=dict(net_arch=[8]),
+    )
+    assert uses_observation_temperature(model)
+    model.set_logger(configure(None, []))
+    with th.no_grad():
+        for p in model.critic.parameters():
+            p.zero_()
+        for q_net, value in zip(model.critic.q_networks, values, strict=True):
+            q_net[-1].bias.fill_(value)
+    model.critic_target.load_state_dict(model.critic.state_dict())
+    batch = ReplayBufferSamples(
+        observations=th.cat([th.zeros(4, 3), alphas[:, None]], dim=1),
+        actions=th.zeros(4, 1),
+        next_observations=th.cat([th.ones(4, 3), next_alphas[:, None]], dim=1),
+        dones=th.zeros(4, 1),
+        rewards=th.full((4, 1), reward),
+    )
+    model.replay_buffer.sample = lambda batch_size, env=None: batch
+    action = th.zeros(4, 1, requires_grad=True)
+    model.actor.action_dist.log_prob_from_params = lambda mean, log_std: (action, th.full((4,), log_prob))
+    model.train(gradient_steps=1, batch_size=4)
+
+    target = reward + gamma * (min(values) - next_alphas.numpy() * log_prob)
+    critic_loss = 0.5 * sum(((value - target) ** 2).mean() for value in values)
+    actor_loss = (alphas.numpy() * log_prob - min(values)).mean()
+    logged = model.logger.name_to_value
+    assert logged["train/critic_loss"] == pytest.approx(critic_loss, rel=1e-5)
+    assert logged["train/actor_loss"] == pytest.approx(actor_loss, rel=1e-5)
+    assert not uses_observation_temperature(SAC(ObservationTemperaturePolicy, view(), ent_coef="auto"))
+    assert not uses_observation_temperature(SAC("MlpPolicy", view(), ent_coef=1.0))
 
 
 def test_temperature_env_schedules_one_temperature_per_episode() -> None:
