@@ -77,7 +77,9 @@ def test_qarl_needs_temperature_views_and_an_observation_temperature_adversary()
         AdversarialTrainer(protagonist, adversary, method="qarl", n_iterations=1).learn()
     protagonist = UACERSAC("MlpPolicy", ProtagonistView(task), **TINY)
     adversary = UACERSAC("MlpPolicy", AdversaryView(task), **TINY)
-    with pytest.raises(ValueError, match=r"ent_coef='observation'\) or SB3's SAC\(ObservationTemperaturePolicy"):
+    with pytest.raises(
+        ValueError, match=r"ent_coef='observation'\) or SB3's SAC\(ObservationTemperaturePolicy"
+    ):
         AdversarialTrainer(protagonist, adversary, method="qarl", n_iterations=1).learn()
     adversary = UACERSAC("MlpPolicy", AdversaryView(task), ent_coef="observation", **TINY)
     with pytest.raises(ValueError, match="no paper performance lower bound for task 'Pendulum'"):
