@@ -29,7 +29,10 @@ from typing import Any
 import yaml
 from stable_baselines3 import SAC
 
-from sb3_uacer.adversarial import METHODS, AdversarialTrainer, CheckpointEveryIterations
+from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
+from sb3_uacer.adversarial.methods import AgentName
+from sb3_uacer.common.observation_temperature import ObservationTemperatureActor
+from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import (
     ROBUSTNESS_GRIDS,
     TASKS,
@@ -175,6 +178,26 @@ def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
     return callbacks
 
 
+def agent_policy(
+    algo: type, method: type[AdversarialMethod], agent: AgentName, settings: dict[str, Any]
+) -> tuple[str | type, dict[str, Any]]:
+    """The policy and keyword arguments of ``agent``: its settings plus what ``method`` needs of its policy.
+
+    SB3's ``SAC`` gets ``ActorChoicePolicy`` when the actor differs from SAC's, and ``ent_coef:
+    observation`` (QARL's adversary) becomes its equivalent there: ``ObservationTemperatureActor``
+    with the coefficient fixed at 1, the mechanism ``UACERSAC`` uses for the same setting.
+    """
+    settings = copy.deepcopy(settings)
+    policy_kwargs = {**method.policy_kwargs(agent), **settings.pop("policy_kwargs", {})}
+    if algo is SAC and settings.get("ent_coef") == "observation":
+        settings["ent_coef"] = 1.0
+        policy_kwargs.setdefault("actor_class", ObservationTemperatureActor)
+    policy: str | type = "MlpPolicy"
+    if algo is SAC and any(key.startswith("actor_") for key in policy_kwargs):
+        policy = ActorChoicePolicy
+    return policy, {**settings, "policy_kwargs": policy_kwargs}
+
+
 def build_trainer(
     config: dict[str, Any],
     task: str,
@@ -185,23 +208,17 @@ def build_trainer(
 ) -> AdversarialTrainer:
     """The two models on their views and the trainer, as ``config`` (from ``load_config``) says."""
     algo = ALGOS[config["algo"]]
-    needs_adversary = METHODS[config["method"]].needs_adversary
+    method = METHODS[config["method"]]
     try:
+        policy, settings = agent_policy(algo, method, "protagonist", config["protagonist"])
         protagonist = algo(
-            "MlpPolicy",
-            ProtagonistView(task_env(task, config)),
-            seed=seed,
-            device=device,
-            **config["protagonist"],
+            policy, ProtagonistView(task_env(task, config)), seed=seed, device=device, **settings
         )
         adversary = None
-        if needs_adversary:
+        if method.needs_adversary:
+            policy, settings = agent_policy(algo, method, "adversary", config["adversary"])
             adversary = algo(
-                "MlpPolicy",
-                AdversaryView(task_env(task, config)),
-                seed=seed + 10_000,
-                device=device,
-                **config["adversary"],
+                policy, AdversaryView(task_env(task, config)), seed=seed + 10_000, device=device, **settings
             )
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{config['source']}: bad agent settings: {error}") from None

@@ -2,6 +2,7 @@
 
 from sb3_uacer.adversarial.callbacks import CheckpointEveryIterations, IterationCallback
 from sb3_uacer.adversarial.methods import METHODS, RARL, AdversarialMethod, Phase, PlainSAC, make_method
+from sb3_uacer.adversarial.mixedne_ld import MixedNEActor, MixedNELD
 from sb3_uacer.adversarial.qarl import QARL
 from sb3_uacer.adversarial.qarl_teacher import QARLTemperatureTeacher
 from sb3_uacer.adversarial.sgld import PreconditionedSGLD
@@ -15,6 +16,8 @@ __all__ = [
     "AdversarialTrainer",
     "CheckpointEveryIterations",
     "IterationCallback",
+    "MixedNEActor",
+    "MixedNELD",
     "Phase",
     "PlainSAC",
     "PreconditionedSGLD",

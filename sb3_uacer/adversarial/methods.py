@@ -38,6 +38,11 @@ class AdversarialMethod(ABC):
     def phases(self, trainer: AdversarialTrainer, iteration: int) -> list[Phase]:
         """The phases of ``iteration`` (1-based), in order."""
 
+    @classmethod
+    def policy_kwargs(cls, agent: AgentName) -> dict[str, Any]:
+        """Policy arguments that the method's ``agent`` must be built with (e.g. another actor class)."""
+        return {}
+
     def setup(self, trainer: AdversarialTrainer) -> None:
         """Called once before the first iteration (also after a resume)."""
 
