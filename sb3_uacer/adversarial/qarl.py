@@ -28,6 +28,7 @@ TEACHER_TASKS = {
     "WalkerRun": "walker",
     "HopperHop": "hopper",
     "CheetahRun": "cheetah",
+    "CartpoleSwingup": "cartpole",  # [choice] the dense swing-up keeps cartpole's bound
 }
 """Which of the paper's performance lower bounds (Table II) belongs to which task."""
 

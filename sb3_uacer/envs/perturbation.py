@@ -74,6 +74,7 @@ ROBUSTNESS_GRIDS: dict[str, RobustnessGrid] = {
     "WalkerRun": RobustnessGrid("mass:torso", _axis(5.0, 15.0), "friction", _axis(0.1, 1.3)),
     "HopperHop": RobustnessGrid("mass:torso", _axis(1.0, 9.0), "friction", _axis(0.1, 1.9)),
     "CheetahRun": RobustnessGrid("mass:torso", _axis(3.0, 9.0), "friction", _axis(0.1, 1.9)),
+    "CartpoleSwingup": RobustnessGrid("mass:pole_1", _axis(0.05, 0.15), "mass:cart", _axis(0.5, 1.5)),
     "Pendulum": RobustnessGrid("mass", _axis(0.5, 1.5), "length", _axis(0.5, 1.5)),
 }
 

@@ -41,6 +41,12 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
         _DM_CONTROL,
         {"domain": "cheetah", "task": "run", "bodies": ("bfoot", "ffoot", "torso"), "max_force": 1.0},
     ),
+    # [choice] the dense-reward swing-up, for budgets at which the sparse one never sees a reward
+    # (the small study of benchmarks/); the force and the robustness grid are cartpole's of Table II.
+    "CartpoleSwingup": (
+        _DM_CONTROL,
+        {"domain": "cartpole", "task": "swingup", "bodies": ("pole_1",), "max_force": 0.005},
+    ),
     "InvertedPendulum": (
         _GYM_MUJOCO,
         {"gym_id": "InvertedPendulum-v5", "bodies": ("pole",), "max_force": 5.0},

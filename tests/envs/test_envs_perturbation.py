@@ -231,6 +231,7 @@ def test_unknown_grid_names_the_known_ones():
         "WalkerRun",
         "HopperHop",
         "CheetahRun",
+        "CartpoleSwingup",
         "Pendulum",
     }
 

@@ -17,6 +17,7 @@ DEFAULTS = {
     "WalkerRun": (("right_foot", "left_foot"), 1.0, 500, 24),
     "HopperHop": (("foot", "torso"), 1.0, 500, 15),
     "CheetahRun": (("bfoot", "ffoot", "torso"), 1.0, 500, 17),
+    "CartpoleSwingup": (("pole_1",), 0.005, 500, 5),
     "InvertedPendulum": (("pole",), 5.0, 1000, 4),
     "HalfCheetah": (("torso", "bfoot", "ffoot"), 5.0, 1000, 17),
     "Hopper": (("foot",), 5.0, 1000, 11),
