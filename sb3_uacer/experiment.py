@@ -4,6 +4,7 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
 
     method: rarl                # a name of sb3_uacer.adversarial.METHODS
     algo: uacer_sac             # uacer_sac or sac (SB3), for both agents
+    label: rarl                 # optional: the run's name in its folder and in reports (default: the file's stem)
     n_iterations: 200
     episodes_per_agent: 5
     protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs as a mapping)
@@ -145,7 +146,7 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
         )
     if entry["algo"] not in ALGOS:
         raise ConfigError(f"{where}: unknown algo {entry['algo']!r}; allowed: {', '.join(sorted(ALGOS))}")
-    entry.setdefault("label", f"{entry['method']}_uacer" if entry["algo"] == "uacer_sac" else entry["method"])
+    entry.setdefault("label", path.stem)  # sac.yml -> sac, qarl_uacer.yml -> qarl_uacer
     entry["source"] = where
     return entry
 

@@ -81,7 +81,7 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         ),
         (["n_iterations:many"], r"\[Pendulum\]: n_iterations must be int, got 'many'"),
         (["n_iterations:true"], r"n_iterations must be int, got True"),
-        (["method:qarl9"], r"unknown method 'qarl9'; allowed: qarl, rarl, sac"),
+        (["method:qarl9"], r"unknown method 'qarl9'; allowed: (.+, )?mixedne-ld, qarl, rarl, sac"),
         (["algo:td3"], r"unknown algo 'td3'; allowed: sac, uacer_sac"),
         (
             ["evaluation.every:2"],
@@ -188,7 +188,7 @@ def test_every_ablation_builds_what_it_names(path: Path) -> None:
 
     k, aggregation, diversity = EXPECTED_ABLATION[path.stem]
     tasks = [key for key in yaml.safe_load(path.read_text()) if key in TASKS]
-    assert len(tasks) == 5
+    assert len(tasks) == 6
     for task in tasks:
         config = experiment.load_config(
             path, task, ["protagonist.buffer_size:100", "adversary.buffer_size:100"]

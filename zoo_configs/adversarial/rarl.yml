@@ -42,6 +42,16 @@ CartpoleSwingupSparse:
   protagonist: *agent
   adversary: *agent
 
+# [choice] the dense swing-up (a task of this package) for small budgets: as cartpole
+CartpoleSwingup:
+  method: rarl
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
 WalkerRun:
   method: rarl
   algo: uacer_sac

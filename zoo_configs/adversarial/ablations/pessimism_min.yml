@@ -39,6 +39,20 @@ CartpoleSwingupSparse:
     <<: *agent
     ent_coef: observation
 
+# [choice] the dense swing-up (a task of this package) for small budgets: as cartpole
+CartpoleSwingup:
+  method: qarl
+  label: qarl_uacer_pessimism_min
+  family: qarl_uacer_pessimism_min
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary:
+    <<: *agent
+    ent_coef: observation
+
 WalkerRun:
   method: qarl
   label: qarl_uacer_pessimism_min
