@@ -1,0 +1,314 @@
+"""CAT: curriculum adversarial training against the MAS action adversary (no learned adversary).
+
+The MAS adversary perturbs each action the protagonist executes: starting from the protagonist's
+action ``a0`` it takes gradient-descent steps on the protagonist's own log-density ``log pi(a | s)``
+(learning rate 3, at most 25 steps, stopping once a step changes the action by less than 1e-3),
+keeping ``a - a0`` in the L2 ball of radius B and ``a`` in the action bounds. It works in the
+normalised action space [-1, 1]^d in which SB3's SAC squashes its actions and stores them. The
+radius follows a curriculum over the iterations: 0 for the first 20%, linear up to the full B
+until 80%, then B.
+
+The mechanism is model-agnostic (SB3's ``SAC``, ``UACERSAC``, any SAC-style actor), since SB3
+samples the action before it steps the env: during the protagonist's training phases its env is
+wrapped in ``MASActionEnv``, which executes the perturbed action, and ``StoreExecutedAction``
+writes that action over the sampled one before SB3 stores the transition. Outside those phases the
+env is the plain one again, so evaluation (``predict``) is never perturbed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
+
+if TYPE_CHECKING:
+    from sb3_uacer.adversarial.trainer import AdversarialTrainer
+
+RADIUS_PER_DIMENSION = 0.1
+"""Default B / sqrt(d): an RMS change of 0.1 per normalised action coordinate (see ``CAT``)."""
+
+_EDGE = 1e-6
+"""Distance from +-1 at which the log-density is evaluated: atanh (inverting tanh) diverges at +-1."""
+
+
+class MASAdversary:
+    """The MAS perturbation of a SAC-style actor's actions (a squashed Gaussian over [-1, 1]^d).
+
+    :param policy: the protagonist's SB3 policy (its ``actor`` gives the density; its device is used)
+    :param learning_rate: gradient-descent step size on the action (paper 3)
+    :param max_steps: most gradient steps per action (paper 25)
+    :param tolerance: stop once a step changes the action by less than this L2 norm (paper 1e-3)
+    """
+
+    def __init__(
+        self, policy: BasePolicy, learning_rate: float = 3.0, max_steps: int = 25, tolerance: float = 1e-3
+    ) -> None:
+        self.policy = policy
+        self.learning_rate = learning_rate
+        self.max_steps = max_steps
+        self.tolerance = tolerance
+
+    def perturb(
+        self, observation: np.ndarray, action: np.ndarray, radius: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The perturbed actions of a batch, and how many gradient steps each took.
+
+        :param observation: the observations (a batch, as the policy takes them)
+        :param action: the protagonist's actions there, normalised to [-1, 1], shape (batch, d)
+        :param radius: B, the largest L2 norm of the change
+
+        Rows are independent: a row stops moving after its own first step below ``tolerance``.
+        """
+        distribution = self._distribution(observation)
+        original = th.as_tensor(action, dtype=th.float32, device=self.policy.device)
+        current = original.clone()
+        active = th.ones(len(current), dtype=th.bool, device=current.device)
+        steps = th.zeros(len(current), dtype=th.int64, device=current.device)
+        for _ in range(self.max_steps):
+            with th.enable_grad():
+                candidate = current.clone().requires_grad_(True)
+                log_prob = distribution.log_prob(self._inside(candidate))
+                (gradient,) = th.autograd.grad(log_prob.sum(), candidate)
+            change = _project_onto_ball(current - self.learning_rate * gradient - original, radius)
+            stepped = th.where(active[:, None], (original + change).clamp(-1.0, 1.0), current)
+            moved = th.linalg.vector_norm(stepped - current, dim=1)
+            steps += active
+            current = stepped
+            active &= moved >= self.tolerance
+            if not active.any():
+                break
+        return current.cpu().numpy(), steps.cpu().numpy()
+
+    @staticmethod
+    def _inside(action: th.Tensor) -> th.Tensor:
+        return action.clamp(-1.0 + _EDGE, 1.0 - _EDGE)
+
+    def _distribution(self, observation: np.ndarray) -> Distribution:
+        """The actor's action distribution at ``observation``, detached from its parameters.
+
+        A copy: the actor's own distribution object is the one its next forward pass fills in.
+        """
+        actor = self.policy.actor
+        obs, _ = self.policy.obs_to_tensor(observation)
+        with th.no_grad():
+            mean, log_std, kwargs = actor.get_action_dist_params(obs)
+        return copy.copy(actor.action_dist).proba_distribution(mean, log_std, **kwargs)
+
+
+def _project_onto_ball(change: th.Tensor, radius: float) -> th.Tensor:
+    norm = th.linalg.vector_norm(change, dim=1, keepdim=True)
+    return change * (radius / norm.clamp_min(1e-12)).clamp(max=1.0)
+
+
+class MASActionEnv(VecEnvWrapper):
+    """Executes the MAS-perturbed version of every action the learner sends.
+
+    ``executed_actions`` (as sent to the env) and ``executed_buffer_actions`` (normalised, the
+    form SB3 stores) hold the last step's actions for ``StoreExecutedAction``; ``None`` while the
+    radius is 0 (the learner's actions are executed unchanged).
+
+    :param venv: the learner's env
+    :param adversary: the perturbation, built on the learner's policy
+    :param radius: B, the L2 radius of the perturbation in the normalised action space
+    """
+
+    def __init__(self, venv: VecEnv, adversary: MASAdversary, radius: float) -> None:
+        super().__init__(venv)
+        self.adversary = adversary
+        self.radius = radius
+        self.executed_actions: np.ndarray | None = None
+        self.executed_buffer_actions: np.ndarray | None = None
+        self.n_perturbed = 0
+        self.total_steps = 0
+        self.total_change = 0.0
+        self._observation: VecEnvObs | None = None
+
+    def reset(self) -> VecEnvObs:
+        self._observation = self.venv.reset()
+        return self._observation
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self.radius > 0:
+            if self._observation is None:
+                raise RuntimeError(
+                    "MASActionEnv: call reset() before step(): the perturbation needs the observation"
+                )
+            policy = self.adversary.policy
+            sampled = policy.scale_action(actions)
+            perturbed, steps = self.adversary.perturb(self._observation, sampled, self.radius)
+            actions = policy.unscale_action(perturbed)
+            self.executed_actions, self.executed_buffer_actions = actions, perturbed
+            self.n_perturbed += len(steps)
+            self.total_steps += int(steps.sum())
+            self.total_change += float(np.linalg.norm(perturbed - sampled, axis=1).sum())
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observation, rewards, dones, infos = self.venv.step_wait()
+        self._observation = observation
+        return observation, rewards, dones, infos
+
+
+class StoreExecutedAction(BaseCallback):
+    """Makes SB3 store (and later callbacks see) the action ``MASActionEnv`` executed, not the sampled one.
+
+    SB3 calls the callbacks between ``env.step`` and storing the transition, with references to its
+    ``actions`` and ``buffer_actions`` arrays in ``locals``: overwriting them in place is enough.
+    A no-op while the learner's env is not a ``MASActionEnv``.
+    """
+
+    def _on_step(self) -> bool:
+        env = self.training_env
+        if isinstance(env, MASActionEnv) and env.executed_buffer_actions is not None:
+            self.locals["buffer_actions"][...] = env.executed_buffer_actions
+            self.locals["actions"][...] = env.executed_actions
+        return True
+
+
+class CAT(PlainSAC):
+    """CAT with the MAS adversary: the protagonist learns alone, its executed actions perturbed.
+
+    Per iteration the protagonist learns for ``episodes_per_agent`` episodes on the zero-force view
+    (as in ``"sac"``), every action perturbed by ``MASAdversary`` within the radius of the
+    iteration (``radius_at``). Logged per phase: ``cat/radius``, ``cat/mean_change`` (L2, in the
+    normalised action space) and ``cat/mean_steps`` (gradient steps per action).
+
+    :param radius: the full radius B in the normalised action space [-1, 1]^d; ``None``: 0.1 sqrt(d).
+        [choice] The paper gives no per-task B. 0.1 per coordinate (RMS) is 5% of the action range,
+        the typical size of the other action adversary's influence in the paper (MixedNE-LD mixes in
+        the adversary's action with weight 0.1); sqrt(d) keeps that per-coordinate size on every task.
+    :param learning_rate: gradient-descent step size of the MAS adversary (paper 3)
+    :param max_steps: most gradient steps per action (paper 25)
+    :param tolerance: the MAS adversary stops once a step changes the action by less than this (paper 1e-3)
+    :param curriculum: the fractions n / N of the iterations at which the radius leaves 0 and reaches
+        B (paper 0.2 and 0.8)
+    """
+
+    name = "cat"
+
+    def __init__(
+        self,
+        radius: float | None = None,
+        learning_rate: float = 3.0,
+        max_steps: int = 25,
+        tolerance: float = 1e-3,
+        curriculum: tuple[float, float] = (0.2, 0.8),
+    ) -> None:
+        if radius is not None and not (_is_number(radius) and 0 <= radius < math.inf):
+            raise ValueError(f"radius must be None (0.1 sqrt(d)) or a finite number >= 0, got {radius!r}")
+        if not (_is_number(learning_rate) and 0 < learning_rate < math.inf):
+            raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        if not (_is_number(tolerance) and 0 <= tolerance < math.inf):
+            raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+        start, end = _pair(curriculum)
+        if not 0 <= start <= end <= 1:
+            raise ValueError(
+                f"curriculum must be (start, end) with 0 <= start <= end <= 1, got {tuple(curriculum)!r}"
+            )
+        self.radius = radius
+        self.learning_rate = learning_rate
+        self.max_steps = max_steps
+        self.tolerance = tolerance
+        self.curriculum = (start, end)
+        self._adversary: MASAdversary | None = None
+        self._full_radius: float | None = radius
+
+    def radius_at(self, iteration: int, n_iterations: int) -> float:
+        """The radius of iteration ``iteration`` (1-based) of ``n_iterations``."""
+        assert self._full_radius is not None, "setup() resolves the default radius"
+        start, end = self.curriculum
+        fraction = iteration / n_iterations
+        if fraction <= start:
+            return 0.0
+        if fraction >= end:
+            return self._full_radius
+        return self._full_radius * (fraction - start) / (end - start)
+
+    def setup(self, trainer: AdversarialTrainer) -> None:
+        model = trainer.protagonist
+        if not hasattr(model.policy, "actor") or not hasattr(model.policy.actor, "get_action_dist_params"):
+            raise ValueError(
+                "CAT's MAS adversary needs the protagonist's policy density: use a SAC-style model "
+                f"(SAC, UACERSAC), got {type(model).__name__}"
+            )
+        if self.radius is None:
+            self._full_radius = RADIUS_PER_DIMENSION * math.sqrt(math.prod(model.action_space.shape))
+        self._adversary = MASAdversary(model.policy, self.learning_rate, self.max_steps, self.tolerance)
+        env = model.get_env()
+        if isinstance(env, MASActionEnv):  # left on by a phase that was interrupted
+            model.set_env(env.venv, force_reset=False)
+        # The trainer has no hook for a method's own SB3 callbacks: put ours first among the protagonist's.
+        callbacks = trainer._agent_callbacks["protagonist"]
+        callbacks = callbacks if isinstance(callbacks, list) else [callbacks] if callbacks is not None else []
+        if not any(isinstance(callback, StoreExecutedAction) for callback in callbacks):
+            trainer._agent_callbacks["protagonist"] = [StoreExecutedAction(), *callbacks]
+
+    def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
+        assert self._adversary is not None, "setup() comes first"
+        model = trainer.protagonist
+        radius = self.radius_at(iteration, trainer.n_iterations)
+        model.set_env(MASActionEnv(model.get_env(), self._adversary, radius), force_reset=False)
+
+    def on_phase_end(
+        self,
+        trainer: AdversarialTrainer,
+        phase: Phase,
+        iteration: int,
+        episode_returns: list[float],
+        discounted_returns: list[float],
+    ) -> None:
+        model = trainer.protagonist
+        env = model.get_env()
+        assert isinstance(env, MASActionEnv), "on_phase_start() wrapped the protagonist's env"
+        model.set_env(env.venv, force_reset=False)
+        count = max(env.n_perturbed, 1)
+        model.logger.record("cat/radius", env.radius)
+        model.logger.record("cat/mean_change", env.total_change / count)
+        model.logger.record("cat/mean_steps", env.total_steps / count)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "radius": self.radius,
+            "learning_rate": self.learning_rate,
+            "max_steps": self.max_steps,
+            "tolerance": self.tolerance,
+            "curriculum": list(self.curriculum),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.radius = self._full_radius = state["radius"]
+        self.learning_rate = state["learning_rate"]
+        self.max_steps = state["max_steps"]
+        self.tolerance = state["tolerance"]
+        start, end = state["curriculum"]
+        self.curriculum = (start, end)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _pair(curriculum: Any) -> tuple[float, float]:
+    """``curriculum`` as a pair of numbers, with the error naming what was given."""
+    try:
+        start, end = curriculum
+    except (TypeError, ValueError):
+        raise ValueError(f"curriculum must be (start, end), got {curriculum!r}") from None
+    if not (_is_number(start) and _is_number(end)):
+        raise ValueError(f"curriculum must be (start, end) of numbers, got {curriculum!r}")
+    return float(start), float(end)
+
+
+METHODS[CAT.name] = CAT

@@ -1,0 +1,265 @@
+"""CAT with the MAS action adversary: the perturbation, its curriculum, and CAT runs through the trainer."""
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC, TD3
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_uacer import UACERSAC, AdversarialTrainer
+from sb3_uacer.adversarial import CAT, METHODS, CheckpointEveryIterations, IterationCallback
+from sb3_uacer.adversarial.cat import MASAdversary
+from sb3_uacer.envs import ProtagonistView, make_shared_env
+
+HORIZON = 20
+TINY = dict(learning_starts=20, batch_size=16)
+
+
+def task() -> gym.Env:
+    return make_shared_env("Pendulum", horizon=HORIZON)
+
+
+def protagonist(algo: type = UACERSAC, seed: int = 0, env: gym.Env | None = None):
+    policy_kwargs = dict(net_arch=[8], n_critics=2) if algo is UACERSAC else dict(net_arch=[8])
+    env = env if env is not None else ProtagonistView(task)
+    return algo("MlpPolicy", env, seed=seed, policy_kwargs=policy_kwargs, **TINY)
+
+
+def run(method, algo: type = UACERSAC, n_iterations: int = 3, seed: int = 0, env=None, **kwargs):
+    model = protagonist(algo, seed, env)
+    trainer = AdversarialTrainer(
+        model, None, method=method, n_iterations=n_iterations, episodes_per_agent=1, seed=seed, **kwargs
+    )
+    trainer.learn()
+    return trainer
+
+
+class ThreeJoints(gym.Env):
+    """Only spaces: a 3-d action space for the perturbation's L2 geometry (Pendulum's is 1-d)."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+    action_space = spaces.Box(np.array([-2, 0, -1], np.float32), np.array([2, 1, 1], np.float32))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return SAC("MlpPolicy", ThreeJoints(), policy_kwargs=dict(net_arch=[8]), seed=0).policy
+
+
+def batch(n: int = 64, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    observations = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+    actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+    actions[:8] = rng.choice([-1.0, 1.0], (8, 3))  # corners of the action box
+    return observations, actions
+
+
+def log_density(policy, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """SB3's own log pi(a | s) of the actor."""
+    obs, _ = policy.obs_to_tensor(observations)
+    with th.no_grad():
+        mean, log_std, kwargs = policy.actor.get_action_dist_params(obs)
+        distribution = policy.actor.action_dist.proba_distribution(mean, log_std, **kwargs)
+        return distribution.log_prob(th.as_tensor(actions)).numpy()
+
+
+@pytest.mark.parametrize("learning_rate", [3.0, 50.0])
+@pytest.mark.parametrize("radius", [0.01, 0.1, 0.5, 2.0, 4.0])
+def test_the_perturbation_never_leaves_the_l2_ball_nor_the_action_bounds(
+    policy, radius, learning_rate
+) -> None:
+    observations, actions = batch(256, seed=int(radius * 100))
+    perturbed, steps = MASAdversary(policy, learning_rate).perturb(observations, actions, radius)
+    change = np.linalg.norm(perturbed - actions, axis=1)
+    assert (change <= radius * (1 + 1e-5) + 1e-6).all()
+    assert (np.abs(perturbed) <= 1.0).all()
+    assert ((steps >= 1) & (steps <= 25)).all()
+    if radius <= 0.5:  # the ball binds: most actions end on its surface
+        assert np.isclose(change, radius, rtol=1e-4).mean() > 0.5
+
+
+def test_the_descent_stops_after_max_steps_or_at_its_first_small_change(policy) -> None:
+    observations, actions = batch(32)
+    for max_steps in (25, 7):
+        _, steps = MASAdversary(policy, tolerance=0.0, max_steps=max_steps).perturb(
+            observations, actions, 0.5
+        )
+        assert (steps == max_steps).all()
+
+    # a slow descent, so that rows converge after different numbers of steps
+    lr, tolerance = 0.02, 1e-3
+    final, steps = MASAdversary(policy, lr, tolerance=tolerance).perturb(observations, actions, 1.0)
+    trace = [actions] + [
+        MASAdversary(policy, lr, max_steps=j, tolerance=0.0).perturb(observations, actions, 1.0)[0]
+        for j in range(1, 26)
+    ]
+    changes = np.linalg.norm(np.diff(np.stack(trace), axis=0), axis=2)  # (step, row)
+    below = changes < tolerance
+    expected = np.where(below.any(axis=0), below.argmax(axis=0) + 1, 25)
+    np.testing.assert_array_equal(steps, expected)
+    assert len(np.unique(steps)) > 2
+    np.testing.assert_array_equal(final, np.stack(trace)[steps, np.arange(len(steps))])
+
+
+def test_the_perturbation_lowers_the_protagonists_log_density(policy) -> None:
+    observations, _ = batch(128)
+    obs, _ = policy.obs_to_tensor(observations)
+    with th.no_grad():
+        actions = policy.actor(obs).numpy()  # the protagonist's own samples
+    perturbed, _ = MASAdversary(policy).perturb(observations, actions, 0.2)
+    assert (log_density(policy, observations, perturbed) < log_density(policy, observations, actions)).all()
+
+
+def test_the_radius_follows_the_curriculum() -> None:
+    hand = [0.0, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.6, 0.6]  # 0.6 (n / 10 - 0.2) / 0.6 between 20% and 80%
+    assert [CAT(radius=0.6).radius_at(n, 10) for n in range(1, 11)] == pytest.approx(hand, abs=1e-12)
+    assert [CAT(radius=1.0, curriculum=(0.0, 0.5)).radius_at(n, 4) for n in range(1, 5)] == [0.5, 1, 1, 1]
+
+
+class RecordRadius(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.radii: list[float] = []
+
+    def _on_training_start(self) -> None:
+        self.radii.append(self.training_env.radius)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class PlainEnvBetweenPhases(IterationCallback):
+    def __init__(self) -> None:
+        self.checked = 0
+
+    def on_iteration_end(self, trainer: AdversarialTrainer, iteration: int) -> bool:
+        assert type(trainer.protagonist.get_env()) is DummyVecEnv  # evaluation sees the protagonist alone
+        self.checked += 1
+        return True
+
+
+def test_each_protagonist_phase_runs_at_its_iterations_radius_and_only_the_phases_are_perturbed() -> None:
+    record, check = RecordRadius(), PlainEnvBetweenPhases()
+    run(CAT(radius=0.3), n_iterations=5, protagonist_callback=record, callbacks=[check])
+    assert record.radii == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.3])  # n / N = 0.2, 0.4, ..., 1
+    assert check.checked == 5
+    default = AdversarialTrainer(protagonist(), None, method="cat", n_iterations=1)
+    default.method.setup(default)
+    assert default.method.radius_at(1, 1) == pytest.approx(0.1)  # 0.1 sqrt(d), Pendulum's d = 1
+
+
+def buffer_and_parameters(model) -> list[np.ndarray]:
+    buffer, n = model.replay_buffer, model.replay_buffer.size()
+    stored = [buffer.observations, buffer.next_observations, buffer.actions, buffer.rewards, buffer.dones]
+    return [array[:n] for array in stored] + [p.detach().numpy() for p in model.policy.state_dict().values()]
+
+
+@pytest.mark.parametrize("algo", [SAC, UACERSAC])
+def test_with_radius_zero_a_cat_run_is_a_plain_sac_run_bit_for_bit(algo: type) -> None:
+    cat, sac = run(CAT(radius=0.0), algo, seed=4), run("sac", algo, seed=4)
+    assert cat.protagonist.num_timesteps == sac.protagonist.num_timesteps == 3 * HORIZON
+    for a, b in zip(
+        buffer_and_parameters(cat.protagonist), buffer_and_parameters(sac.protagonist), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+
+
+class RecordActions(gym.Wrapper):
+    """The actions the env actually receives."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.actions: list[np.ndarray] = []
+
+    def step(self, action):
+        self.actions.append(np.array(action, dtype=np.float32))
+        return self.env.step(action)
+
+
+@pytest.mark.parametrize("algo", [SAC, UACERSAC])
+def test_the_buffer_holds_the_executed_perturbed_action(algo: type) -> None:
+    radius = 0.5
+    cat_env, sac_env = RecordActions(ProtagonistView(task)), RecordActions(ProtagonistView(task))
+    cat = run(CAT(radius=radius, curriculum=(0.0, 0.0)), algo, n_iterations=2, env=cat_env).protagonist
+    run("sac", algo, n_iterations=2, env=sac_env)
+    executed = np.stack(cat_env.actions)
+    assert len(executed) == cat.replay_buffer.size() == 2 * HORIZON
+    np.testing.assert_allclose(
+        cat.replay_buffer.actions[: len(executed), 0], executed / 2, atol=1e-6
+    )  # [-2, 2]
+    # warm-up actions are drawn from the action space alone, the same in both runs: CAT executed them perturbed
+    sampled = np.stack(sac_env.actions)[:20] / 2
+    change = np.abs(executed[:20, 0] / 2 - sampled[:, 0])
+    assert ((change > 0) & (change <= radius + 1e-6)).all()
+    # ... on the observations they were taken in (the warm-up protagonist is the untrained one)
+    observations = cat.replay_buffer.observations[:20, 0]
+    redone, _ = MASAdversary(protagonist(algo).policy).perturb(observations, sampled, radius)
+    np.testing.assert_allclose(cat.replay_buffer.actions[:20, 0], redone, atol=1e-5)
+    env = cat.get_env()  # after training the protagonist acts alone
+    env.reset()
+    env.step(np.array([[1.5]], dtype=np.float32))
+    assert type(env) is DummyVecEnv and cat_env.actions[-1][0] == 1.5
+
+
+def test_a_cat_run_resumes_exactly(tmp_path: Path) -> None:
+    settings = dict(radius=0.5, learning_rate=2.0, max_steps=10, tolerance=1e-2, curriculum=(0.1, 0.9))
+    straight = run(CAT(**settings), n_iterations=4, seed=3)
+
+    class StopAfterTwo(IterationCallback):
+        def on_iteration_end(self, trainer, iteration):
+            return iteration < 2
+
+    first = run(
+        CAT(**settings),
+        n_iterations=4,
+        seed=3,
+        callbacks=[CheckpointEveryIterations(str(tmp_path)), StopAfterTwo()],
+    )
+    assert first.iteration == 2
+    resumed = AdversarialTrainer.load(tmp_path, env=task)
+    assert isinstance(resumed.method, CAT) and resumed.method.state_dict() == CAT(**settings).state_dict()
+    resumed.learn()
+    assert resumed.iteration == 4
+    for a, b in zip(
+        buffer_and_parameters(straight.protagonist), buffer_and_parameters(resumed.protagonist), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_cat_is_registered_and_bad_arguments_are_reported() -> None:
+    assert METHODS["cat"] is CAT and not CAT.needs_adversary
+    model = protagonist()
+    with pytest.raises(ValueError, match="method 'cat' trains no adversary: pass adversary=None"):
+        AdversarialTrainer(model, protagonist(), method="cat")
+    with pytest.raises(
+        ValueError, match=r"radius must be None \(0.1 sqrt\(d\)\) or a finite number >= 0, got -1"
+    ):
+        AdversarialTrainer(model, None, method="cat", method_kwargs=dict(radius=-1))
+    bad = [
+        (dict(radius="big"), r"radius must be .* got 'big'"),
+        (dict(learning_rate=0), "learning_rate must be a finite number > 0, got 0"),
+        (dict(learning_rate=-3.0), "learning_rate must be a finite number > 0, got -3.0"),
+        (dict(max_steps=0), "max_steps must be an integer >= 1, got 0"),
+        (dict(max_steps=2.5), "max_steps must be an integer >= 1, got 2.5"),
+        (dict(tolerance=-1e-3), "tolerance must be a finite number >= 0, got -0.001"),
+        (dict(curriculum=(0.8, 0.2)), r"0 <= start <= end <= 1, got \(0.8, 0.2\)"),
+        (dict(curriculum=0.5), r"curriculum must be \(start, end\), got 0.5"),
+    ]
+    for kwargs, message in bad:
+        with pytest.raises(ValueError, match=message):
+            CAT(**kwargs)
+    td3 = TD3("MlpPolicy", ProtagonistView(task), policy_kwargs=dict(net_arch=[8]), **TINY)
+    with pytest.raises(ValueError, match=r"needs the protagonist's policy density: .* got TD3"):
+        AdversarialTrainer(td3, None, method="cat", n_iterations=1).learn()
