@@ -17,7 +17,7 @@ from pathlib import Path
 import torch as th
 import yaml
 
-from sb3_uacer import experiment, report
+from sb3_uacer import experiment, report, sweep
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import worst_case
 
@@ -146,9 +146,21 @@ def worst_case_command(argv: list[str]) -> None:
     )
 
 
+def sweep_command(argv: list[str]) -> None:
+    """``sweep``: exits with status 1 when a run failed, so that scripts and schedulers notice."""
+    status = sweep.main(argv)
+    if status:
+        sys.exit(status)
+
+
 def main(argv: list[str] | None = None) -> Path | None:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"train": train_command, "worst-case": worst_case_command, "report": report.main}
+    commands = {
+        "train": train_command,
+        "worst-case": worst_case_command,
+        "report": report.main,
+        "sweep": sweep_command,
+    }
     if argv and argv[0] in commands:
         commands[argv[0]](argv[1:])
         return None

@@ -1,0 +1,522 @@
+"""``python -m sb3_uacer sweep --config STUDY.yml``: every run of a study in parallel, then the report.
+
+A study file (YAML, read with ``yaml.safe_load``) names the runs: one per config, task and seed::
+
+    output: runs/study             # required: the log folder of every run (<output>/<task>/<label>/seed_<n>/)
+    configs: [zoo_configs/adversarial/sac.yml, zoo_configs/adversarial/qarl_uacer.yml]  # required
+    tasks: [Pendulum, walker-run]  # required: names of sb3_uacer.envs.TASKS (dm_control spellings work)
+    seeds: [0, 1, 2]               # required: integers
+    n_iterations: 30               # optional: every run's budget (default: each config's n_iterations)
+    params: ["protagonist.learning_starts:500"]          # optional: key:value overrides of every run,
+                                                         # as `train -params`
+    task_params: {Pendulum: ["env_kwargs:{horizon: 30}"]}  # optional: overrides of one task's runs,
+                                                           # applied after params
+    workers: 4                     # optional: runs at a time on this machine (default: its cores)
+    threads_per_run: 1             # optional: torch/OpenMP threads of a run (default: cores // workers)
+    device: auto                   # optional: cpu, cuda or auto (the default)
+    report: runs/study/report      # optional: the report's folder (default: <output>/report)
+
+Relative paths (output, configs, report) are relative to the current folder, as in every other command,
+not to the study file's folder. Everything is checked before the first run starts: the keys and their
+types, every config with every task and the params (``experiment.load_config``), and that no two runs
+share a folder.
+
+Each run trains in its own process (``experiment.train``) with its output, and the traceback if it fails,
+in ``<run folder>/sweep.log``; a failed run does not stop the others. A run is finished when its
+checkpoint reached n_iterations and its final models (``protagonist.zip``, and ``adversary.zip`` when it
+has an adversary) were saved after that checkpoint. Finished runs are skipped, runs with a checkpoint
+resume from it, and a folder without a checkpoint (a run killed or failed in its first iteration) is
+emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
+failed runs. Run one sweep per output folder at a time.
+
+At the end the report (``sb3_uacer.evaluation.report``: figures and tables) is written over the study's
+finished runs; the exit status is 1 when a run failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import shlex
+import shutil
+import signal
+import sys
+import tempfile
+import time
+import traceback
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from pathlib import Path
+from typing import Any, Literal
+
+import torch as th
+import yaml
+from tqdm import tqdm
+
+from sb3_uacer import experiment
+from sb3_uacer.adversarial.trainer import LATEST
+from sb3_uacer.envs import TASKS
+from sb3_uacer.evaluation.report import Report, report
+
+LOG_FILE = "sweep.log"
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+STUDY_KEYS: dict[str, type] = {
+    "output": str,
+    "configs": list,
+    "tasks": list,
+    "seeds": list,
+    "n_iterations": int,
+    "params": list,
+    "task_params": dict,
+    "workers": int,
+    "threads_per_run": int,
+    "device": str,
+    "report": str,
+}
+REQUIRED = ("output", "configs", "tasks", "seeds")
+Action = Literal["start", "restart", "resume", "skip"]
+
+
+class StudyError(experiment.ConfigError):
+    """A study that cannot run, reported with the study file, the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a study: the arguments of ``experiment.train`` and the folder they give."""
+
+    config: Path
+    task: str
+    seed: int
+    n_iterations: int
+    params: tuple[str, ...]
+    output: Path
+    folder: Path
+    device: str = "auto"
+
+    @property
+    def name(self) -> str:
+        """``<task>/<label>/seed_<n>``: the run's folder inside the output folder."""
+        return self.folder.relative_to(self.output).as_posix()
+
+    def train_args(self, resume: bool) -> list[str]:
+        """The ``python -m sb3_uacer`` arguments of the same run: logged, and recorded in command.txt."""
+        args = ["train", "--config", str(self.config), "--env", self.task, "--seed", str(self.seed)]
+        args += ["-n", str(self.n_iterations), "--log-folder", str(self.output), "--device", self.device]
+        if self.params:
+            args += ["-params", *self.params]
+        return [*args, "--resume"] if resume else args
+
+
+@dataclass(frozen=True)
+class Study:
+    """A checked study file: its runs and how to run them."""
+
+    path: Path
+    output: Path
+    report: Path
+    runs: tuple[Run, ...]
+    workers: int | None = None
+    threads_per_run: int | None = None
+
+    def resources(self, workers: int | None = None, threads: int | None = None) -> tuple[int, int]:
+        """Runs at a time and threads per run: the arguments, else the study's, else cores // workers."""
+        workers = workers or self.workers or available_cores()
+        return workers, threads or self.threads_per_run or max(1, available_cores() // workers)
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: finished runs (this time or before), failures with their error, the report."""
+
+    done: list[Run] = field(default_factory=list)
+    skipped: list[Run] = field(default_factory=list)
+    failed: dict[Run, str] = field(default_factory=dict)
+    report: Report | None = None
+
+
+def available_cores() -> int:
+    """The cores this process may use (its CPU affinity, which containers and schedulers restrict)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def _items(path: Path, key: str, value: Any, kind: type, empty: bool = False) -> list[Any]:
+    """``value`` checked as a list of ``kind`` (bools are not integers here), non-empty unless ``empty``."""
+    if (
+        not isinstance(value, list)
+        or not (value or empty)
+        or any(not isinstance(item, kind) or isinstance(item, bool) for item in value)
+    ):
+        what = "a list" if empty else "a non-empty list"
+        raise StudyError(f"{path}: {key} must be {what} of {kind.__name__}, got {value!r}")
+    return value
+
+
+def _task(path: Path, key: str, name: Any) -> str:
+    task = experiment.task_name(str(name))
+    if task not in TASKS:
+        raise StudyError(f"{path}: {key}: unknown task {name!r}; allowed: {', '.join(TASKS)}")
+    return task
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and check the study file ``path`` and every run it names, before anything runs."""
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise StudyError(f"{path}: cannot read the study: {error}") from None
+    if not isinstance(document, dict):
+        raise StudyError(f"{path}: expected a mapping of study keys, got {type(document).__name__}")
+    allowed = ", ".join(STUDY_KEYS)
+    for key, value in document.items():
+        if key not in STUDY_KEYS:
+            raise StudyError(f"{path}: unknown key {key!r}; allowed: {allowed}")
+        expected = STUDY_KEYS[key]
+        if not isinstance(value, expected) or isinstance(value, bool):
+            raise StudyError(f"{path}: {key} must be {expected.__name__}, got {value!r}")
+    missing = [key for key in REQUIRED if key not in document]
+    if missing:
+        raise StudyError(f"{path}: missing key {missing[0]!r}; required: {', '.join(REQUIRED)}")
+    for key in ("n_iterations", "workers", "threads_per_run"):
+        if key in document and document[key] < 1:
+            raise StudyError(f"{path}: {key} must be >= 1, got {document[key]}")
+
+    configs = [Path(config).absolute() for config in _items(path, "configs", document["configs"], str)]
+    for config in configs:
+        if not config.is_file():
+            raise StudyError(
+                f"{path}: configs: {config} does not exist (relative paths are relative to the "
+                f"current folder, {Path.cwd()})"
+            )
+    tasks = [_task(path, "tasks", name) for name in _items(path, "tasks", document["tasks"], str)]
+    seeds = _items(path, "seeds", document["seeds"], int)
+    for key, values in (("tasks", tasks), ("seeds", seeds)):
+        repeated = sorted({value for value in values if values.count(value) > 1})
+        if repeated:
+            raise StudyError(f"{path}: {key} names {repeated[0]!r} twice")
+    params = _items(path, "params", document.get("params", []), str, empty=True)
+    task_params: dict[str, list[str]] = {}
+    for name, values in document.get("task_params", {}).items():
+        task = _task(path, "task_params", name)
+        if task not in tasks:
+            raise StudyError(f"{path}: task_params: {name!r} is not in tasks ({', '.join(tasks)})")
+        task_params[task] = _items(path, f"task_params: {name}", values, str, empty=True)
+
+    output = Path(document["output"]).absolute()
+    device = document.get("device", "auto")
+    runs: list[Run] = []
+    owners: dict[Path, Path] = {}
+    for config_path in configs:
+        for task in tasks:
+            run_params = (*params, *task_params.get(task, []))
+            try:
+                config = experiment.load_config(config_path, task, list(run_params))
+            except experiment.ConfigError as error:
+                raise StudyError(f"{path}: {error}") from None
+            n_iterations = document.get("n_iterations", config["n_iterations"])
+            for seed in seeds:
+                folder = experiment.run_folder(output, task, config, seed)
+                if folder in owners:
+                    raise StudyError(
+                        f"{path}: configs {owners[folder]} and {config_path} both write {folder} "
+                        "(the same config, or the same label: give one another `label`)"
+                    )
+                owners[folder] = config_path
+                runs.append(Run(config_path, task, seed, n_iterations, run_params, output, folder, device))
+
+    report_dir = Path(document["report"]).absolute() if "report" in document else output / "report"
+    return Study(
+        path, output, report_dir, tuple(runs), document.get("workers"), document.get("threads_per_run")
+    )
+
+
+def plan(run: Run) -> tuple[Action, int]:
+    """What a sweep does with ``run`` now, and the iteration its checkpoint reached (0: none).
+
+    A finished run's models are newer than its last checkpoint: models saved by a shorter earlier
+    budget, or lost after the checkpoint, make it resume (which saves them again).
+    """
+    latest = run.folder / "checkpoint" / LATEST
+    if not latest.is_file():
+        return ("restart" if run.folder.exists() else "start"), 0
+    try:
+        state = json.loads((latest.parent / latest.read_text().strip() / "trainer.json").read_text())
+        iteration, agents = int(state["iteration"]), list(state["models"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "resume", 0  # the resume fails and reports what is wrong; nothing is removed
+    published = latest.stat().st_mtime_ns
+    models = [run.folder / f"{agent}.zip" for agent in agents]
+    if iteration >= run.n_iterations and all(
+        model.is_file() and model.stat().st_mtime_ns >= published for model in models
+    ):
+        return "skip", iteration
+    return "resume", iteration
+
+
+def thread_variables(threads: int) -> dict[str, str]:
+    """The environment that caps the BLAS/OpenMP pools, which are sized when numpy and torch load."""
+    return dict.fromkeys(THREAD_VARIABLES, str(threads))
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(f"{type(error).__name__}: {error}".split())
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def _clear(folder: Path) -> None:
+    """Empty a run folder that has no checkpoint, but keep its sweep.log: the earlier attempts' errors."""
+    for entry in folder.iterdir():
+        if entry.name == LOG_FILE:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def train_run(run: Run, threads: int) -> str | None:
+    """Train ``run`` in this process with its output in its ``sweep.log``; None, or its error in a line.
+
+    The plan is made again here, at run time, so a retried or late-scheduled run does what its folder
+    now needs.
+    """
+    th.set_num_threads(threads)
+    action, iteration = plan(run)
+    if action == "skip":
+        return None
+    if action == "restart":
+        _clear(run.folder)
+    run.folder.mkdir(parents=True, exist_ok=True)
+    args = run.train_args(resume=action == "resume")
+    argv = sys.argv
+    with (run.folder / LOG_FILE).open("a") as log, redirect_stdout(log), redirect_stderr(log):
+        when = time.strftime("%Y-%m-%d %H:%M:%S")
+        print(f"=== {when} {action} at iteration {iteration}, {threads} threads: python -m sb3_uacer", end="")
+        print(f" {shlex.join(args)}", flush=True)
+        sys.argv = ["sb3_uacer", *args]  # train() records the equivalent command in command.txt
+        try:
+            experiment.train(
+                run.config,
+                run.task,
+                run.seed,
+                run.n_iterations,
+                run.output,
+                run.device,
+                list(run.params),
+                resume=action == "resume",
+                progress_bar=False,
+            )
+        except Exception as error:
+            traceback.print_exc()
+            return _one_line(error)
+        finally:
+            sys.argv = argv
+        print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} finished", flush=True)
+    return None
+
+
+def _pool_worker(run: Run, threads: int, results: Connection) -> None:
+    results.send(train_run(run, threads))
+    results.close()
+
+
+def _exit_message(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        name = signal.Signals(-exitcode).name
+        return f"the run's process was killed by {name}" + (" (out of memory?)" if name == "SIGKILL" else "")
+    return f"the run's process exited with code {exitcode} before reporting"
+
+
+@contextmanager
+def _environment(variables: dict[str, str]) -> Iterator[None]:
+    """Set ``variables`` while a child process starts: it copies the environment then."""
+    saved = {name: os.environ.get(name) for name in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+class Progress:
+    """Runs done / running / failed / skipped: a bar, and a line per run that ends."""
+
+    def __init__(self, total: int, skipped: int) -> None:
+        self.counts: Counter[str] = Counter(skipped=skipped)
+        self.bar = tqdm(total=total, unit="run", desc="sweep", dynamic_ncols=True)
+        self._show()
+
+    def _show(self, refresh: bool = True) -> None:
+        counts = self.counts
+        self.bar.set_postfix_str(
+            f"done {counts['done']}, running {counts['running']}, failed {counts['failed']}, "
+            f"skipped {counts['skipped']}",
+            refresh=refresh,
+        )
+
+    def started(self, run: Run) -> None:
+        self.counts["running"] += 1
+        self._show()
+
+    def ended(self, run: Run, error: str | None) -> None:
+        self.counts["running"] -= 1
+        self.counts["failed" if error else "done"] += 1
+        message = f"failed: {error} (log: {run.folder / LOG_FILE})" if error else "done"
+        self.bar.write(f"{run.name}: {message}")
+        self._show(refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def run_local(runs: list[Run], workers: int, threads: int, progress: Progress) -> dict[Run, str | None]:
+    """Each run in a fresh spawned process, ``workers`` at a time; returns each run's error or None.
+
+    One process per run (rather than a pool that reuses them) keeps a crash, a leak or a kill to its
+    own run.
+    """
+    context = multiprocessing.get_context("spawn")
+    pending = list(reversed(runs))
+    active: dict[int, tuple[multiprocessing.process.BaseProcess, Connection, Run]] = {}
+    results: dict[Run, str | None] = {}
+    try:
+        while pending or active:
+            while pending and len(active) < workers:
+                run = pending.pop()
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(target=_pool_worker, args=(run, threads, sender), name=run.name)
+                with _environment(thread_variables(threads)):
+                    process.start()
+                sender.close()
+                active[process.sentinel] = (process, receiver, run)
+                progress.started(run)
+            for sentinel in wait(list(active)):
+                process, receiver, run = active.pop(sentinel)
+                reported = receiver.poll()
+                error = receiver.recv() if reported else _exit_message(process.exitcode)
+                receiver.close()
+                process.join()
+                results[run] = error
+                progress.ended(run, error)
+    finally:
+        for process, _, _ in active.values():  # interrupted: the checkpoints stay for a resume
+            process.terminate()
+            process.join()
+    return results
+
+
+def write_report(study: Study, runs: list[Run]) -> Report:
+    """The report over ``runs`` only (a tree of links), not over everything in the output folder.
+
+    The output folder may also hold unfinished runs, failed ones and other studies' runs.
+    """
+    with tempfile.TemporaryDirectory(prefix="sweep-report-") as tree:
+        for run in runs:
+            link = Path(tree) / run.name
+            link.parent.mkdir(parents=True, exist_ok=True)
+            link.symlink_to(run.folder, target_is_directory=True)
+        result = report(tree, study.report)
+    result.notes = [note.replace(tree, str(study.output)) for note in result.notes]
+    return result
+
+
+def run_sweep(study: Study, workers: int | None = None, threads: int | None = None) -> SweepResult:
+    """Run every unfinished run of ``study``, then write the report over its finished runs."""
+    result = SweepResult()
+    todo: list[Run] = []
+    for run in study.runs:
+        (result.skipped if plan(run)[0] == "skip" else todo).append(run)
+    workers, threads = study.resources(workers, threads)
+    progress = Progress(len(todo), len(result.skipped))
+    try:
+        outcomes = run_local(todo, workers, threads, progress) if todo else {}
+    finally:
+        progress.close()
+    for run in todo:
+        if outcomes[run] is None:
+            result.done.append(run)
+        else:
+            result.failed[run] = outcomes[run]
+    finished = [run for run in study.runs if run not in result.failed]
+    if finished:
+        result.report = write_report(study, finished)
+    return result
+
+
+def print_plan(study: Study, workers: int, threads: int) -> None:
+    """What a sweep would do with each run, without training."""
+    plans = [(run, *plan(run)) for run in study.runs]
+    counts = Counter(action for _, action, _ in plans)
+    print(
+        f"{study.path}: {len(plans)} runs ({counts['start'] + counts['restart']} to start, "
+        f"{counts['resume']} to resume, {counts['skip']} finished); {workers} at a time, {threads} threads each"
+    )
+    notes = {
+        "start": "",
+        "restart": "no checkpoint: the folder is emptied (but for sweep.log) and the run starts again",
+        "resume": "from iteration {iteration} of {n}",
+        "skip": "finished (iteration {iteration})",
+    }
+    for run, action, iteration in plans:
+        note = notes[action].format(iteration=iteration, n=run.n_iterations)
+        print(f"  {action:8} {run.name}  {note}".rstrip())
+
+
+def print_summary(study: Study, result: SweepResult) -> None:
+    """Counts, a table of the failed runs (error and log), and where the report is."""
+    print(f"{len(result.done)} done, {len(result.skipped)} skipped, {len(result.failed)} failed")
+    if result.failed:
+        print("\n| failed run | error | log |\n|---|---|---|")
+        for run, error in result.failed.items():
+            print(f"| {run.name} | {error.replace('|', '/')} | {run.folder / LOG_FILE} |")
+        print()
+    if result.report is None:
+        print("no finished run: no report")
+        return
+    for note in result.report.notes:
+        print(f"note: {note}")
+    print(f"report: {len(result.report.files)} files in {study.report} (start with report.md)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The ``sweep`` command; returns the exit status: 0, or 1 when a run failed."""
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_uacer sweep",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--config", required=True, type=Path, help="the study file (YAML, see above)")
+    parser.add_argument("--workers", type=int, default=None, help="runs at a time (overrides the study)")
+    parser.add_argument(
+        "--threads-per-run", type=int, default=None, help="threads of each run (overrides the study)"
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true", help="print what each run would do (start, resume, skip) and stop"
+    )
+    args = parser.parse_args(argv)
+    for name in ("workers", "threads_per_run"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    try:
+        study = load_study(args.config)
+    except experiment.ConfigError as error:
+        parser.exit(2, f"error: {error}\n")
+    if args.dry_run:
+        print_plan(study, *study.resources(args.workers, args.threads_per_run))
+        return 0
+    result = run_sweep(study, args.workers, args.threads_per_run)
+    print_summary(study, result)
+    return 1 if result.failed else 0

@@ -1,0 +1,229 @@
+"""Studies: a tiny one through the local pool (skip, resume, restart, a failing run), the plan, study errors."""
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sb3_uacer import sweep
+from sb3_uacer.__main__ import main as cli
+from sb3_uacer.evaluation import load_robustness_record
+
+CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs" / "adversarial"
+TINY = [
+    "env_kwargs:{horizon: 30}",
+    "evaluation.every_iterations:100",  # only the last iteration evaluates: one 11 x 11 grid per run
+    "protagonist.learning_starts:20",
+    "adversary.learning_starts:20",
+    "protagonist.policy_kwargs:{net_arch: [8], n_critics: 2}",
+    "adversary.policy_kwargs:{net_arch: [8], n_critics: 2}",
+]
+
+
+def write_study(folder: Path, **study: object) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "study.yml"
+    path.write_text(yaml.safe_dump({"tasks": ["Pendulum"], "params": TINY, "workers": 2, **study}))
+    return path
+
+
+def run_folders(output: Path) -> set[str]:
+    return {path.parent.relative_to(output).as_posix() for path in output.glob("*/*/seed_*/protagonist.zip")}
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """2 configs x 2 seeds, 2 iterations on Pendulum, through the local pool; one folder half made."""
+    folder = tmp_path_factory.mktemp("study")
+    output = folder / "runs"
+    study = write_study(
+        folder,
+        output=str(output),
+        configs=[str(CONFIGS / "sac.yml"), str(CONFIGS / "qarl_uacer.yml")],
+        seeds=[0, 1],
+        n_iterations=2,
+    )
+    half_made = sweep.load_study(study).runs[1].folder  # killed while writing its first checkpoint
+    (half_made / "checkpoint" / ".checkpoint-000001-x").mkdir(parents=True)
+    (half_made / "robustness.npz").write_text("stale")
+    assert sweep.main(["--config", str(study)]) == 0
+    return study
+
+
+def test_the_local_pool_trains_every_run_and_writes_the_report(tiny_study: Path) -> None:
+    output = tiny_study.parent / "runs"
+    runs = sweep.load_study(tiny_study).runs
+    assert run_folders(output) == {run.name for run in runs} and len(runs) == 4
+    for name in run_folders(output):
+        run = output / name
+        assert load_robustness_record(run / "robustness.npz").iterations.tolist() == [2]
+        log = (run / sweep.LOG_FILE).read_text()
+        assert "python -m sb3_uacer train --config" in log and log.rstrip().endswith("finished")
+        command = (run / "command.txt").read_text()
+        assert f"--seed {name[-1]} -n 2 --log-folder {output}" in command
+    assert (runs[2].folder / "adversary.zip").is_file()  # QARL's adversary
+    summary = json.loads((output / "report" / "summary.json").read_text())["Pendulum"]
+    labels = {run.folder.parent.name for run in runs}
+    assert {method: entry["seeds"] for method, entry in summary.items()} == {
+        label: [0, 1] for label in labels
+    }
+    assert (output / "report" / "report.md").is_file()
+
+
+def test_a_second_sweep_skips_the_finished_runs(tiny_study: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    output = tiny_study.parent / "runs"
+    models = {path: path.stat().st_mtime_ns for path in output.glob("*/*/seed_*/*.zip")}
+    assert sweep.main(["--config", str(tiny_study), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "4 runs (0 to start, 0 to resume, 4 finished)" in printed
+    assert f"skip     {sweep.load_study(tiny_study).runs[3].name}  finished (iteration 2)" in printed
+    assert sweep.main(["--config", str(tiny_study)]) == 0
+    assert "0 done, 4 skipped, 0 failed" in capsys.readouterr().out
+    assert {path: path.stat().st_mtime_ns for path in output.glob("*/*/seed_*/*.zip")} == models
+
+
+def test_a_failed_run_is_reported_the_others_finish_and_resume(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    broken = tmp_path / "broken.yml"  # passes load_config; the agent cannot be built
+    broken.write_text(
+        yaml.safe_dump({"Pendulum": {"method": "sac", "label": "broken", "protagonist": {"bogus_option": 1}}})
+    )
+    output = tmp_path / "runs"
+    configs = [str(CONFIGS / "sac.yml"), str(broken)]
+    study = write_study(tmp_path, output=str(output), configs=configs, seeds=[0], n_iterations=1)
+    run = sweep.load_study(study).runs[0]
+    assert sweep.main(["--config", str(study)]) == 1
+    printed = capsys.readouterr().out
+    log = output / "Pendulum" / "broken" / "seed_0" / sweep.LOG_FILE
+    assert "1 done, 0 skipped, 1 failed" in printed
+    assert f"| Pendulum/broken/seed_0 | ConfigError: {broken} [Pendulum]: bad agent settings:" in printed
+    assert f"bogus_option' | {log} |" in printed
+    assert "Traceback (most recent call last)" in log.read_text()
+    assert run_folders(output) == {run.name}
+    summary = json.loads((output / "report" / "summary.json").read_text())
+    assert list(summary["Pendulum"]) == [run.folder.parent.name]
+
+    study = write_study(tmp_path, output=str(output), configs=configs, seeds=[0], n_iterations=2)
+    assert sweep.main(["--config", str(study), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert f"resume   {run.name}  from iteration 1 of 2" in printed
+    assert "restart  Pendulum/broken/seed_0  no checkpoint" in printed
+    assert sweep.main(["--config", str(study)]) == 1
+    assert load_robustness_record(run.folder / "robustness.npz").iterations.tolist() == [1, 2]
+    assert (run.folder / "command.txt").read_text().splitlines()[-1].endswith("--resume")
+    assert log.read_text().count("Traceback") == 2  # a restart keeps the earlier attempts' log
+
+
+def write_checkpoint(folder: Path, iteration: int, agents: tuple[str, ...]) -> None:
+    checkpoint = folder / "checkpoint" / f"checkpoint-{iteration:06d}-x"
+    checkpoint.mkdir(parents=True)
+    state = {"iteration": iteration, "models": dict.fromkeys(agents, "sb3_uacer.UACERSAC")}
+    (checkpoint / "trainer.json").write_text(json.dumps(state))
+    (folder / "checkpoint" / "LATEST").write_text(checkpoint.name)
+
+
+def test_the_plan_reads_the_checkpoint_and_the_final_models(tmp_path: Path) -> None:
+    run = sweep.Run(Path("c.yml"), "Pendulum", 0, 2, (), tmp_path, tmp_path / "Pendulum" / "x" / "seed_0")
+    assert sweep.plan(run) == ("start", 0)
+    run.folder.mkdir(parents=True)
+    assert sweep.plan(run) == ("restart", 0)
+    write_checkpoint(run.folder, 2, ("protagonist", "adversary"))
+    assert sweep.plan(run) == ("resume", 2)  # killed before the final models were saved
+    for agent in ("protagonist", "adversary"):
+        (run.folder / f"{agent}.zip").write_text("model")
+    assert sweep.plan(run) == ("skip", 2)
+    assert sweep.plan(dataclasses.replace(run, n_iterations=3)) == ("resume", 2)
+    latest = run.folder / "checkpoint" / "LATEST"
+    os.utime(run.folder / "adversary.zip", ns=(0, latest.stat().st_mtime_ns - 10**9))
+    assert sweep.plan(run) == ("resume", 2)  # a model from before the last checkpoint
+    (run.folder / "adversary.zip").unlink()
+    assert sweep.plan(run) == ("resume", 2)
+
+
+def test_relative_paths_are_relative_to_the_current_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "configs").mkdir()
+    (tmp_path / "configs" / "sac.yml").write_text((CONFIGS / "sac.yml").read_text())
+    study_path = write_study(tmp_path / "studies", output="runs", configs=["configs/sac.yml"], seeds=[3])
+    monkeypatch.chdir(tmp_path)
+    study = sweep.load_study("studies/study.yml")
+    assert study.output == tmp_path / "runs" and study.report == tmp_path / "runs" / "report"
+    (run,) = study.runs
+    assert run.config == tmp_path / "configs" / "sac.yml" and run.folder.parents[2] == tmp_path / "runs"
+    monkeypatch.chdir(tmp_path / "studies")
+    with pytest.raises(sweep.StudyError, match="relative paths are relative to the current folder"):
+        sweep.load_study(study_path)
+
+
+def test_task_params_and_resources(tmp_path: Path) -> None:
+    study = sweep.load_study(
+        write_study(
+            tmp_path,
+            output="runs",
+            configs=[str(CONFIGS / "rarl.yml")],
+            tasks=["Pendulum", "cartpole-swingup_sparse"],
+            seeds=[0],
+            params=["n_iterations:7"],
+            task_params={"Pendulum": ["n_iterations:3", "episodes_per_agent:2"]},
+            threads_per_run=3,
+        )
+    )
+    pendulum, cartpole = study.runs
+    assert (pendulum.task, pendulum.n_iterations) == ("Pendulum", 3)
+    assert pendulum.params == ("n_iterations:7", "n_iterations:3", "episodes_per_agent:2")
+    assert (cartpole.task, cartpole.n_iterations, cartpole.params) == (
+        "CartpoleSwingupSparse",
+        7,
+        ("n_iterations:7",),
+    )
+    assert study.resources() == (2, 3) and study.resources(workers=5, threads=1) == (5, 1)
+
+
+SAC = str(CONFIGS / "sac.yml")
+VALID = {"output": "runs", "configs": [SAC], "tasks": ["Pendulum"], "seeds": [0]}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"seed": [1]}, r"unknown key 'seed'; allowed: output, configs, tasks, seeds, n_iterations"),
+        ({"seeds": "0"}, r"seeds must be list, got .0."),
+        ({"params": [], "seeds": []}, r"seeds must be a non-empty list of int, got \[\]"),
+        ({"seeds": [0, True]}, r"seeds must be a non-empty list of int, got \[0, True\]"),
+        ({"seeds": [1, 1]}, r"seeds names 1 twice"),
+        ({"workers": 0}, r"workers must be >= 1, got 0"),
+        ({"n_iterations": 2.5}, r"n_iterations must be int, got 2.5"),
+        ({"configs": ["missing.yml"]}, r"configs: .*missing.yml does not exist"),
+        ({"configs": [SAC, SAC]}, r"configs .*sac.yml and .*sac.yml both write .*seed_0 \(the same config"),
+        ({"tasks": ["Pendulm"]}, r"tasks: unknown task 'Pendulm'; allowed: .*Pendulum"),
+        ({"tasks": ["walker-run", "WalkerRun"]}, r"tasks names 'WalkerRun' twice"),
+        ({"task_params": {"WalkerRun": []}}, r"task_params: 'WalkerRun' is not in tasks \(Pendulum\)"),
+        ({"task_params": {"Pendulum": "a:1"}}, r"task_params: Pendulum must be a list of str, got .a:1."),
+        (
+            {"params": ["n_iteration:3"]},
+            r".*sac.yml \[Pendulum\]: unknown key 'n_iteration'; allowed: adversary",
+        ),
+    ],
+)
+def test_study_errors_name_the_file_and_key(tmp_path: Path, change: dict, message: str) -> None:
+    path = tmp_path / "study.yml"
+    path.write_text(yaml.safe_dump({**VALID, **change}))
+    with pytest.raises(sweep.StudyError, match=rf"^{path}: {message}"):
+        sweep.load_study(path)
+
+
+def test_a_missing_key_stops_the_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "study.yml"
+    path.write_text(yaml.safe_dump({"output": "runs", "configs": [SAC], "tasks": ["Pendulum"]}))
+    with pytest.raises(SystemExit) as stopped:
+        cli(["sweep", "--config", str(path)])
+    assert stopped.value.code == 2
+    assert (
+        f"error: {path}: missing key 'seeds'; required: output, configs, tasks, seeds"
+        in capsys.readouterr().err
+    )
