@@ -29,6 +29,13 @@ resume from it, and a folder without a checkpoint (a run killed or failed in its
 emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
 failed runs. Run one sweep per output folder at a time.
 
+With ``--ray [ADDRESS]`` each run is a Ray task holding threads_per_run CPUs (default 1) and
+``--gpus-per-run`` GPUs (default 0: the run sees no GPU) on the cluster at ADDRESS (``auto``,
+``ray://head:10001``, ...; without ADDRESS: ``RAY_ADDRESS``, else the latest cluster started on this
+machine, else a new local instance); ``workers`` is then the cluster's business. On a cluster the output
+folder and the configs must be on a filesystem every node sees at the same path, and sb3-uacer must be
+installed on every node (``pip install 'sb3-uacer[ray]'``).
+
 At the end the report (``sb3_uacer.evaluation.report``: figures and tables) is written over the study's
 finished runs; the exit status is 1 when a run failed.
 """
@@ -52,6 +59,7 @@ from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
+from types import ModuleType
 from typing import Any, Literal
 
 import torch as th
@@ -124,10 +132,14 @@ class Study:
     workers: int | None = None
     threads_per_run: int | None = None
 
-    def resources(self, workers: int | None = None, threads: int | None = None) -> tuple[int, int]:
-        """Runs at a time and threads per run: the arguments, else the study's, else cores // workers."""
+    def resources(
+        self, workers: int | None = None, threads: int | None = None, ray: bool = False
+    ) -> tuple[int, int]:
+        """Runs at a time and threads per run: the arguments, else the study's, else the cores // workers
+        (with Ray: 1 thread, and the cluster decides how many run at a time)."""
         workers = workers or self.workers or available_cores()
-        return workers, threads or self.threads_per_run or max(1, available_cores() // workers)
+        default = 1 if ray else max(1, available_cores() // workers)
+        return workers, threads or self.threads_per_run or default
 
 
 @dataclass
@@ -418,6 +430,57 @@ def run_local(runs: list[Run], workers: int, threads: int, progress: Progress) -
     return results
 
 
+def import_ray() -> ModuleType:
+    """Ray, which is an optional dependency, or an error that says how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise StudyError("--ray needs Ray: pip install 'sb3-uacer[ray]'") from None
+    return ray
+
+
+def run_ray(
+    runs: list[Run], threads: int, gpus: float, address: str | None, progress: Progress
+) -> dict[Run, str | None]:
+    """Each run a Ray task on the cluster at ``address``; returns each run's error or None.
+
+    A fresh worker process per run (``max_calls=1``) as in the local pool, and no retries: a run that
+    failed is reported, and the next sweep resumes it.
+    """
+    ray = import_ray()
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address)
+    variables = thread_variables(threads)
+    if not gpus:
+        variables["CUDA_VISIBLE_DEVICES"] = ""  # a run that holds no GPU must not use one
+    task = ray.remote(max_calls=1, max_retries=0)(train_run).options(
+        num_cpus=threads, num_gpus=gpus, runtime_env={"env_vars": variables}
+    )
+    pending: dict[Any, Run] = {}
+    results: dict[Run, str | None] = {}
+    try:
+        for run in runs:
+            pending[task.remote(run, threads)] = run
+            progress.started(run)  # submitted: it may wait for the cluster's resources
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for reference in ready:
+                run = pending.pop(reference)
+                try:
+                    error = ray.get(reference)
+                except ray.exceptions.RayError as failure:  # the worker died, or the task was cancelled
+                    error = _one_line(failure)
+                results[run] = error
+                progress.ended(run, error)
+    finally:
+        for reference in pending:  # interrupted: the checkpoints stay for a resume
+            ray.cancel(reference, force=True)
+        if started:
+            ray.shutdown()
+    return results
+
+
 def write_report(study: Study, runs: list[Run]) -> Report:
     """The report over ``runs`` only (a tree of links), not over everything in the output folder.
 
@@ -433,16 +496,32 @@ def write_report(study: Study, runs: list[Run]) -> Report:
     return result
 
 
-def run_sweep(study: Study, workers: int | None = None, threads: int | None = None) -> SweepResult:
-    """Run every unfinished run of ``study``, then write the report over its finished runs."""
+def run_sweep(
+    study: Study,
+    workers: int | None = None,
+    threads: int | None = None,
+    ray: str | None = None,
+    gpus_per_run: float = 0.0,
+) -> SweepResult:
+    """Run every unfinished run of ``study``, then write the report over its finished runs.
+
+    :param ray: None runs on this machine; a string runs on Ray at that address ("": Ray's default)
+    """
+    if ray is not None:
+        import_ray()  # before anything starts
     result = SweepResult()
     todo: list[Run] = []
     for run in study.runs:
         (result.skipped if plan(run)[0] == "skip" else todo).append(run)
-    workers, threads = study.resources(workers, threads)
+    workers, threads = study.resources(workers, threads, ray=ray is not None)
     progress = Progress(len(todo), len(result.skipped))
     try:
-        outcomes = run_local(todo, workers, threads, progress) if todo else {}
+        if not todo:
+            outcomes = {}
+        elif ray is None:
+            outcomes = run_local(todo, workers, threads, progress)
+        else:
+            outcomes = run_ray(todo, threads, gpus_per_run, ray or None, progress)
     finally:
         progress.close()
     for run in todo:
@@ -456,13 +535,13 @@ def run_sweep(study: Study, workers: int | None = None, threads: int | None = No
     return result
 
 
-def print_plan(study: Study, workers: int, threads: int) -> None:
+def print_plan(study: Study, resources: str) -> None:
     """What a sweep would do with each run, without training."""
     plans = [(run, *plan(run)) for run in study.runs]
     counts = Counter(action for _, action, _ in plans)
     print(
         f"{study.path}: {len(plans)} runs ({counts['start'] + counts['restart']} to start, "
-        f"{counts['resume']} to resume, {counts['skip']} finished); {workers} at a time, {threads} threads each"
+        f"{counts['resume']} to resume, {counts['skip']} finished); {resources}"
     )
     notes = {
         "start": "",
@@ -504,19 +583,39 @@ def main(argv: list[str] | None = None) -> int:
         "--threads-per-run", type=int, default=None, help="threads of each run (overrides the study)"
     )
     parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Ray: each run a task on the cluster at ADDRESS (default: RAY_ADDRESS, the latest "
+        "cluster started here, or a new local one)",
+    )
+    parser.add_argument(
+        "--gpus-per-run", type=float, default=0.0, help="with --ray: the GPUs each run holds (may be 0.5)"
+    )
+    parser.add_argument(
         "--dry-run", action="store_true", help="print what each run would do (start, resume, skip) and stop"
     )
     args = parser.parse_args(argv)
     for name in ("workers", "threads_per_run"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    if args.gpus_per_run < 0 or (args.gpus_per_run and args.ray is None):
+        parser.error("--gpus-per-run must be >= 0, and needs --ray")
     try:
         study = load_study(args.config)
+        if args.ray is not None:
+            import_ray()
     except experiment.ConfigError as error:
         parser.exit(2, f"error: {error}\n")
+    workers, threads = study.resources(args.workers, args.threads_per_run, ray=args.ray is not None)
     if args.dry_run:
-        print_plan(study, *study.resources(args.workers, args.threads_per_run))
+        if args.ray is None:
+            print_plan(study, f"{workers} at a time, {threads} threads each")
+        else:
+            print_plan(study, f"on Ray, {threads} CPUs and {args.gpus_per_run:g} GPUs per run")
         return 0
-    result = run_sweep(study, args.workers, args.threads_per_run)
+    result = run_sweep(study, workers, threads, args.ray, args.gpus_per_run)
     print_summary(study, result)
     return 1 if result.failed else 0

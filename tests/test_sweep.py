@@ -1,8 +1,11 @@
-"""Studies: a tiny one through the local pool (skip, resume, restart, a failing run), the plan, study errors."""
+"""Studies: a tiny one through the local pool and Ray (skip, resume, restart, a failing run), the plan,
+study errors."""
 
 import dataclasses
 import json
 import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -34,18 +37,16 @@ def run_folders(output: Path) -> set[str]:
     return {path.parent.relative_to(output).as_posix() for path in output.glob("*/*/seed_*/protagonist.zip")}
 
 
+def write_tiny_study(folder: Path) -> Path:
+    """2 configs x 2 seeds, 2 iterations on Pendulum, into ``folder/runs``."""
+    configs = [str(CONFIGS / "sac.yml"), str(CONFIGS / "qarl_uacer.yml")]
+    return write_study(folder, output=str(folder / "runs"), configs=configs, seeds=[0, 1], n_iterations=2)
+
+
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """2 configs x 2 seeds, 2 iterations on Pendulum, through the local pool; one folder half made."""
-    folder = tmp_path_factory.mktemp("study")
-    output = folder / "runs"
-    study = write_study(
-        folder,
-        output=str(output),
-        configs=[str(CONFIGS / "sac.yml"), str(CONFIGS / "qarl_uacer.yml")],
-        seeds=[0, 1],
-        n_iterations=2,
-    )
+    """The tiny study through the local pool, one of its folders half made before."""
+    study = write_tiny_study(tmp_path_factory.mktemp("study"))
     half_made = sweep.load_study(study).runs[1].folder  # killed while writing its first checkpoint
     (half_made / "checkpoint" / ".checkpoint-000001-x").mkdir(parents=True)
     (half_made / "robustness.npz").write_text("stale")
@@ -116,6 +117,40 @@ def test_a_failed_run_is_reported_the_others_finish_and_resume(
     assert load_robustness_record(run.folder / "robustness.npz").iterations.tolist() == [1, 2]
     assert (run.folder / "command.txt").read_text().splitlines()[-1].endswith("--resume")
     assert log.read_text().count("Traceback") == 2  # a restart keeps the earlier attempts' log
+
+
+@pytest.fixture
+def local_ray() -> Iterator[None]:
+    """A real Ray instance on this machine, as a cluster of 2 CPUs."""
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield
+    ray.shutdown()
+
+
+def test_ray_gives_the_same_runs_and_report(tiny_study: Path, tmp_path: Path, local_ray: None) -> None:
+    study = write_tiny_study(tmp_path)
+    assert sweep.main(["--config", str(study), "--ray"]) == 0
+    local, on_ray = tiny_study.parent / "runs", tmp_path / "runs"
+    assert run_folders(on_ray) == run_folders(local)
+    for name in run_folders(local):  # same seeds, one thread each, on CPU: the same training
+        records = [load_robustness_record(output / name / "robustness.npz") for output in (local, on_ray)]
+        assert records[0].robustness.tolist() == records[1].robustness.tolist()
+        assert "threads" in (on_ray / name / sweep.LOG_FILE).read_text()
+    summaries = [json.loads((output / "report" / "summary.json").read_text()) for output in (local, on_ray)]
+    assert summaries[0] == summaries[1]
+
+
+def test_without_ray_the_error_says_how_to_install_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    study = write_study(tmp_path, output="runs", configs=[str(CONFIGS / "sac.yml")], seeds=[0])
+    with pytest.raises(SystemExit) as stopped:
+        sweep.main(["--config", str(study), "--ray", "auto"])
+    assert stopped.value.code == 2
+    assert "error: --ray needs Ray: pip install 'sb3-uacer[ray]'" in capsys.readouterr().err
 
 
 def write_checkpoint(folder: Path, iteration: int, agents: tuple[str, ...]) -> None:
