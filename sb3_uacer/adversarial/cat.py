@@ -249,11 +249,9 @@ class CAT(PlainSAC):
         env = model.get_env()
         if isinstance(env, MASActionEnv):  # left on by a phase that was interrupted
             model.set_env(env.venv, force_reset=False)
-        # The trainer has no hook for a method's own SB3 callbacks: put ours first among the protagonist's.
-        callbacks = trainer._agent_callbacks["protagonist"]
-        callbacks = callbacks if isinstance(callbacks, list) else [callbacks] if callbacks is not None else []
-        if not any(isinstance(callback, StoreExecutedAction) for callback in callbacks):
-            trainer._agent_callbacks["protagonist"] = [StoreExecutedAction(), *callbacks]
+
+    def callbacks(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> list[BaseCallback]:
+        return [StoreExecutedAction()]
 
     def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
         assert self._adversary is not None, "setup() comes first"

@@ -11,6 +11,8 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
+from stable_baselines3.common.callbacks import BaseCallback
+
 from sb3_uacer.common.registry import resolve
 
 if TYPE_CHECKING:
@@ -45,6 +47,10 @@ class AdversarialMethod(ABC):
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         """Called once before the first iteration (also after a resume)."""
+
+    def callbacks(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> list[BaseCallback]:
+        """SB3 callbacks of the method for ``phase``'s ``learn()``, run before the user's callbacks."""
+        return []
 
     def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
         """Called before the phase's agent starts to learn."""

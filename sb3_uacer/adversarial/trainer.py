@@ -248,7 +248,7 @@ class AdversarialTrainer:
         model._last_episode_starts = np.ones((env.num_envs,), dtype=bool)
         phase_callback = PhaseCallback(phase.n_episodes, progress)
         user_callback = self._agent_callbacks[phase.agent]
-        callbacks: list[BaseCallback] = []
+        callbacks = self.method.callbacks(self, phase, iteration)
         if isinstance(user_callback, list):
             callbacks += user_callback
         elif user_callback is not None:

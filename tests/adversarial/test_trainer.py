@@ -296,7 +296,7 @@ def test_bad_input_is_reported_before_training() -> None:
         AdversarialTrainer(protagonist, adversary, n_iterations=0)
     with pytest.raises(ValueError, match=r"episodes_per_agent must be an integer >= 1, got 2\.5"):
         AdversarialTrainer(protagonist, adversary, episodes_per_agent=2.5)
-    with pytest.raises(ValueError, match="unknown method 'qarl2'; allowed: qarl, rarl, sac"):
+    with pytest.raises(ValueError, match="unknown method 'qarl2'; allowed: cat, mixedne-ld, qarl, rarl, sac"):
         AdversarialTrainer(protagonist, adversary, method="qarl2")
     with pytest.raises(ValueError, match="method 'rarl' trains an adversary: pass adversary="):
         AdversarialTrainer(protagonist, None)
