@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from sb3_uacer import experiment
+from sb3_uacer.adversarial import MixedNEActor, PreconditionedSGLD
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import load_robustness_record
 
@@ -119,7 +120,10 @@ def test_every_config_builds_its_trainer_for_every_task(path: Path) -> None:
         )
         trainer = experiment.build_trainer(config, task, device="cpu")
         assert trainer.method.name == config["method"]
-        assert (trainer.adversary is None) == (config["method"] == "sac")
+        assert (trainer.adversary is None) == (config["method"] in ("sac", "mixedne-ld", "cat"))
+        if config["method"] == "mixedne-ld":
+            assert isinstance(trainer.protagonist.actor, MixedNEActor)
+            assert isinstance(trainer.protagonist.actor.optimizer, PreconditionedSGLD)
         if config["method"] == "qarl":
             assert trainer.adversary.temperature_from_observation
             assert (

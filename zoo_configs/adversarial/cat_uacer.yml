@@ -1,0 +1,101 @@
+# CAT with UACER agents (K = 5 diverse critics, TDU)
+#
+#   python -m sb3_uacer train --config zoo_configs/adversarial/cat_uacer.yml --env WalkerRun --seed 0
+#
+# CAT (Sheng et al. 2022) with the MAS action adversary: every executed action of the protagonist is
+# moved by gradient descent on its own log-density (lr 3, at most 25 steps, stop below 1e-3) within an
+# L2 ball of radius B (default 0.1 sqrt(dim A) in the normalised action space, [choice]: the paper
+# gives no B); B is 0 for the first 20% of iterations, then linear to B until 80%.
+#
+# One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
+# (QARL's shared settings) and QARL's code (NOTES.md section 2): 200 iterations x 5 episodes per
+# agent, 3 x 256, actor lr 1e-4, critic and temperature lr 3e-4, initial temperature 5e-3, batch
+# 256, tau 5e-3, buffer 1e6, gamma 0.99, updates from 3000 transitions, actor updates from 5000,
+# one gradient step per 3 env steps, acting with the policy from the first step.
+# Agent: UACERSAC with K = 5, diversity and TDU, on the zero-force view.
+# Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+
+agent: &agent
+  learning_rate: !!float 1e-4
+  qf_learning_rate: !!float 3e-4
+  ent_coef_learning_rate: !!float 3e-4
+  ent_coef: auto_0.005
+  batch_size: 256
+  buffer_size: 1000000
+  tau: 0.005
+  gamma: 0.99
+  learning_starts: 3000
+  actor_learning_starts: 5000
+  uniform_warmup: false
+  train_freq: 3
+  policy_kwargs: {net_arch: [256, 256, 256], n_critics: 5, diversity: true}
+  aggregation: tdu
+  aggregation_kwargs: {beta0: 0.85, beta_min: 0.15, decay: 3.0}
+
+pendulum_agent: &pendulum_agent
+  learning_rate: !!float 1e-3
+  learning_starts: 200
+  policy_kwargs: {net_arch: [64, 64], n_critics: 3, diversity: true}
+  aggregation: tdu
+  aggregation_kwargs: {beta0: 0.85, beta_min: 0.15, decay: 3.0}
+
+CartpoleSwingupSparse:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
+# [choice] the dense swing-up (a task of this package) for small budgets: as cartpole
+CartpoleSwingup:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
+WalkerRun:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
+HopperHop:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
+CheetahRun:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 200
+  episodes_per_agent: 5
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *agent
+  adversary: *agent
+
+Pendulum:
+  method: cat
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  algo: uacer_sac
+  n_iterations: 20
+  episodes_per_agent: 1
+  evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+  protagonist: *pendulum_agent
+  adversary: *pendulum_agent
