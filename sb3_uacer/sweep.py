@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import torch as th
 import yaml
@@ -69,7 +69,9 @@ from tqdm import tqdm
 from sb3_uacer import experiment
 from sb3_uacer.adversarial.trainer import LATEST
 from sb3_uacer.envs import TASKS
-from sb3_uacer.evaluation.report import Report, report
+
+if TYPE_CHECKING:
+    from sb3_uacer.evaluation.report import Report
 
 LOG_FILE = "sweep.log"
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -486,6 +488,8 @@ def write_report(study: Study, runs: list[Run]) -> Report:
 
     The output folder may also hold unfinished runs, failed ones and other studies' runs.
     """
+    from sb3_uacer.evaluation.report import report  # here: the run processes need no matplotlib
+
     with tempfile.TemporaryDirectory(prefix="sweep-report-") as tree:
         for run in runs:
             link = Path(tree) / run.name
@@ -570,8 +574,13 @@ def print_summary(study: Study, result: SweepResult) -> None:
     print(f"report: {len(result.report.files)} files in {study.report} (start with report.md)")
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM (a scheduler, ``kill``) as Ctrl-C: the runs' processes are stopped, not left orphaned."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    """The ``sweep`` command; returns the exit status: 0, or 1 when a run failed."""
+    """The ``sweep`` command; returns the exit status: 0, 1 when a run failed, 130 when interrupted."""
     parser = argparse.ArgumentParser(
         prog="python -m sb3_uacer sweep",
         description=__doc__,
@@ -616,6 +625,13 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print_plan(study, f"on Ray, {threads} CPUs and {args.gpus_per_run:g} GPUs per run")
         return 0
-    result = run_sweep(study, workers, threads, args.ray, args.gpus_per_run)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = run_sweep(study, workers, threads, args.ray, args.gpus_per_run)
+    except KeyboardInterrupt:
+        print("interrupted: the runs keep their checkpoints; run the sweep again to resume", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print_summary(study, result)
     return 1 if result.failed else 0

@@ -23,6 +23,8 @@ TINY = [
     "adversary.learning_starts:20",
     "protagonist.policy_kwargs:{net_arch: [8], n_critics: 2}",
     "adversary.policy_kwargs:{net_arch: [8], n_critics: 2}",
+    "protagonist.buffer_size:1000",  # a replay buffer of 1e6 costs ~0.5 s per checkpoint
+    "adversary.buffer_size:1000",
 ]
 
 
