@@ -6,13 +6,14 @@ A study file (YAML, read with ``yaml.safe_load``) names the runs: one per config
     configs: [zoo_configs/adversarial/sac.yml, zoo_configs/adversarial/qarl_uacer.yml]  # required
     tasks: [Pendulum, walker-run]  # required: names of sb3_uacer.envs.TASKS (dm_control spellings work)
     seeds: [0, 1, 2]               # required: integers
-    n_iterations: 30               # optional: every run's budget (default: each config's n_iterations)
+    n_iterations: 30               # optional: every run's budget, over the configs' and params'
     params: ["protagonist.learning_starts:500"]          # optional: key:value overrides of every run,
                                                          # as `train -params`
     task_params: {Pendulum: ["env_kwargs:{horizon: 30}"]}  # optional: overrides of one task's runs,
                                                            # applied after params
     workers: 4                     # optional: runs at a time on this machine (default: its cores)
-    threads_per_run: 1             # optional: torch/OpenMP threads of a run (default: cores // workers)
+    threads_per_run: 1             # optional: torch/OpenMP threads of a run (default: cores // workers;
+                                   # with --ray: 1, and it is the CPUs a run holds)
     device: auto                   # optional: cpu, cuda or auto (the default)
     report: runs/study/report      # optional: the report's folder (default: <output>/report)
 
@@ -31,10 +32,10 @@ failed runs. Run one sweep per output folder at a time.
 
 With ``--ray [ADDRESS]`` each run is a Ray task holding threads_per_run CPUs (default 1) and
 ``--gpus-per-run`` GPUs (default 0: the run sees no GPU) on the cluster at ADDRESS (``auto``,
-``ray://head:10001``, ...; without ADDRESS: ``RAY_ADDRESS``, else the latest cluster started on this
-machine, else a new local instance); ``workers`` is then the cluster's business. On a cluster the output
-folder and the configs must be on a filesystem every node sees at the same path, and sb3-uacer must be
-installed on every node (``pip install 'sb3-uacer[ray]'``).
+``head-node:6379``; ``ray://`` addresses need ``ray[client]``; without ADDRESS: ``RAY_ADDRESS``, else the
+latest cluster started on this machine, else a new local instance); ``workers`` is then Ray's business.
+On a cluster the output folder and the configs must be on a filesystem every node sees at the same path,
+and sb3-uacer must be installed on every node (``pip install 'sb3-uacer[ray]'``).
 
 At the end the report (``sb3_uacer.evaluation.report``: figures and tables) is written over the study's
 finished runs; the exit status is 1 when a run failed.
