@@ -35,7 +35,6 @@ from sb3_uacer.adversarial.methods import AgentName
 from sb3_uacer.common.observation_temperature import ObservationTemperatureActor
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import (
-    ROBUSTNESS_GRIDS,
     TASKS,
     AdversarialEnv,
     AdversaryView,
@@ -163,20 +162,12 @@ def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: 
 
 
 def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
-    callbacks: list = [CheckpointEveryIterations(str(folder / "checkpoint"))]
-    if task in ROBUSTNESS_GRIDS:
-        evaluation = {
-            "every_iterations": 5,
-            "n_eval_episodes": 1,
-            "deterministic": False,
-            **config["evaluation"],
-        }
-        eval_env = ProtagonistView(task_env(task, config))
-        callbacks.insert(
-            0,
-            RobustnessEvalCallback(eval_env, grid=task, record_path=folder / "robustness.npz", **evaluation),
-        )
-    return callbacks
+    evaluation = {"every_iterations": 5, "n_eval_episodes": 1, "deterministic": False, **config["evaluation"]}
+    eval_env = ProtagonistView(task_env(task, config))
+    return [
+        RobustnessEvalCallback(eval_env, grid=task, record_path=folder / "robustness.npz", **evaluation),
+        CheckpointEveryIterations(str(folder / "checkpoint")),
+    ]
 
 
 def agent_policy(

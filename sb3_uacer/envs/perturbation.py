@@ -76,6 +76,13 @@ ROBUSTNESS_GRIDS: dict[str, RobustnessGrid] = {
     "CheetahRun": RobustnessGrid("mass:torso", _axis(3.0, 9.0), "friction", _axis(0.1, 1.9)),
     "CartpoleSwingup": RobustnessGrid("mass:pole_1", _axis(0.05, 0.15), "mass:cart", _axis(0.5, 1.5)),
     "Pendulum": RobustnessGrid("mass", _axis(0.5, 1.5), "length", _axis(0.5, 1.5)),
+    # [choice] the Gymnasium MuJoCo tasks (no protocol in the paper): +-50% of the nominal mass
+    # (InvertedPendulum pole 5.02 and cart 10.47, HalfCheetah torso 6.25, Hopper and Walker2d torso
+    # 3.67) and a friction range around the nominal ground friction (HalfCheetah 0.4, others 0.9).
+    "InvertedPendulum": RobustnessGrid("mass:pole", _axis(2.5, 7.5), "mass:cart", _axis(5.25, 15.75)),
+    "HalfCheetah": RobustnessGrid("mass:torso", _axis(3.1, 9.4), "friction", _axis(0.1, 0.7)),
+    "Hopper": RobustnessGrid("mass:torso", _axis(1.8, 5.5), "friction", _axis(0.1, 1.7)),
+    "Walker2d": RobustnessGrid("mass:torso", _axis(1.8, 5.5), "friction", _axis(0.1, 1.7)),
 }
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from sb3_uacer.envs import (
     ROBUSTNESS_GRIDS,
+    TASKS,
     AdversaryView,
     ProtagonistView,
     make_shared_env,
@@ -190,6 +191,10 @@ def test_perturbing_something_that_is_not_a_shared_env_is_an_error():
         ("HopperHop", "mass:torso", (1.0, 9.0), "friction", (0.1, 1.9)),
         ("CheetahRun", "mass:torso", (3.0, 9.0), "friction", (0.1, 1.9)),
         ("Pendulum", "mass", (0.5, 1.5), "length", (0.5, 1.5)),
+        ("InvertedPendulum", "mass:pole", (2.5, 7.5), "mass:cart", (5.25, 15.75)),
+        ("HalfCheetah", "mass:torso", (3.1, 9.4), "friction", (0.1, 0.7)),
+        ("Hopper", "mass:torso", (1.8, 5.5), "friction", (0.1, 1.7)),
+        ("Walker2d", "mass:torso", (1.8, 5.5), "friction", (0.1, 1.7)),
     ],
 )
 def test_robustness_grids_follow_the_protocol_and_apply_to_their_task(
@@ -224,16 +229,9 @@ def test_a_121_point_sweep_reuses_one_env_cheaply(model_snapshot):
 
 
 def test_unknown_grid_names_the_known_ones():
-    with pytest.raises(ValueError, match=r"No robustness grid for task 'Hopper'; grids exist for \["):
-        robustness_grid("Hopper")
-    assert set(ROBUSTNESS_GRIDS) == {
-        "CartpoleSwingupSparse",
-        "WalkerRun",
-        "HopperHop",
-        "CheetahRun",
-        "CartpoleSwingup",
-        "Pendulum",
-    }
+    with pytest.raises(ValueError, match=r"No robustness grid for task 'Ant'; grids exist for \["):
+        robustness_grid("Ant")
+    assert set(ROBUSTNESS_GRIDS) == set(TASKS)  # every task is evaluated
 
 
 def test_mj_set_const_never_touches_the_running_simulation():
