@@ -12,7 +12,7 @@ from sb3_uacer.adversarial import MixedNEActor, PreconditionedSGLD
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import load_robustness_record
 
-CONFIGS = sorted(Path("zoo_configs/adversarial").glob("*.yml"))
+CONFIGS = sorted(p for p in Path("zoo_configs/adversarial").glob("*.yml") if not p.stem.startswith("study"))
 TINY = [
     "env_kwargs:{horizon: 30}",
     "evaluation.every_iterations:1",

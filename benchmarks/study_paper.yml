@@ -1,0 +1,36 @@
+# The paper's study at its full budget, for a cluster (see benchmarks/study_paper.md for the cost):
+# every method with and without UACER, the ablations of its figures, the 4 dm_control tasks, 5 seeds,
+# 200 iterations x 5 episodes per agent (the configs' paper values; nothing is overridden here).
+#
+#   python -m sb3_uacer sweep --config benchmarks/study_paper.yml --ray auto
+#   python -m sb3_uacer sweep --config benchmarks/study_paper_k.yml --ray auto     # the K analysis
+#
+# output and the configs must be on a filesystem every Ray node sees at the same path. Then, for
+# the worst-case table, `python -m sb3_uacer worst-case RUN` per run, and `python -m sb3_uacer report`.
+output: runs/study_paper
+configs:
+  # Table I / II baselines and UACER on QARL (the paper's method)
+  - zoo_configs/adversarial/sac.yml
+  - zoo_configs/adversarial/rarl.yml
+  - zoo_configs/adversarial/mixedne_ld.yml
+  - zoo_configs/adversarial/cat.yml
+  - zoo_configs/adversarial/qarl.yml
+  - zoo_configs/adversarial/qarl_uacer.yml
+  # scalability figure (UACER on RARL and SAC MixedNE-LD) and the remaining "with UACER" pairs
+  - zoo_configs/adversarial/rarl_uacer.yml
+  - zoo_configs/adversarial/mixedne_ld_uacer.yml
+  - zoo_configs/adversarial/sac_uacer.yml
+  - zoo_configs/adversarial/cat_uacer.yml
+  # ablation figure (w/o ensemble, TDU, diversity), coefficient figure (beta schedules), pessimism figure
+  - zoo_configs/adversarial/ablations/wo_ensemble.yml
+  - zoo_configs/adversarial/ablations/wo_tdu.yml
+  - zoo_configs/adversarial/ablations/wo_diversity.yml
+  - zoo_configs/adversarial/ablations/beta_zero.yml
+  - zoo_configs/adversarial/ablations/beta_one.yml
+  - zoo_configs/adversarial/ablations/beta_linear.yml
+  - zoo_configs/adversarial/ablations/pessimism_dec.yml
+  - zoo_configs/adversarial/ablations/pessimism_inc.yml
+  - zoo_configs/adversarial/ablations/pessimism_min.yml
+tasks: [CartpoleSwingupSparse, WalkerRun, HopperHop, CheetahRun]
+seeds: [0, 1, 2, 3, 4]
+threads_per_run: 1

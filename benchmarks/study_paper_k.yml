@@ -1,0 +1,19 @@
+# The paper's ensemble-size analysis: UACER on QARL with K = 2..10 on Walker-Run and Hopper-Hop,
+# 5 seeds, full budget. K = 5 is the main study's qarl_uacer (same settings): run both studies into
+# the same output folder to share it, or keep k5 here for a self-contained figure.
+#
+#   python -m sb3_uacer sweep --config benchmarks/study_paper_k.yml --ray auto
+output: runs/study_paper_k
+configs:
+  - zoo_configs/adversarial/ablations/k2.yml
+  - zoo_configs/adversarial/ablations/k3.yml
+  - zoo_configs/adversarial/ablations/k4.yml
+  - zoo_configs/adversarial/ablations/k5.yml
+  - zoo_configs/adversarial/ablations/k6.yml
+  - zoo_configs/adversarial/ablations/k7.yml
+  - zoo_configs/adversarial/ablations/k8.yml
+  - zoo_configs/adversarial/ablations/k9.yml
+  - zoo_configs/adversarial/ablations/k10.yml
+tasks: [WalkerRun, HopperHop]
+seeds: [0, 1, 2, 3, 4]
+threads_per_run: 1

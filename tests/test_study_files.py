@@ -1,0 +1,32 @@
+"""Every study file shipped in the repository is valid and expands to the runs it describes."""
+
+from pathlib import Path
+
+import pytest
+
+from sb3_uacer.sweep import load_study
+
+STUDIES = {
+    "zoo_configs/adversarial/study.yml": (3, {"Pendulum"}, 2),
+    "benchmarks/study_small.yml": (6, {"Pendulum", "CartpoleSwingup"}, 3),
+    "benchmarks/study_paper.yml": (19, {"CartpoleSwingupSparse", "WalkerRun", "HopperHop", "CheetahRun"}, 5),
+    "benchmarks/study_paper_k.yml": (9, {"WalkerRun", "HopperHop"}, 5),
+}
+
+
+@pytest.mark.parametrize("path", list(STUDIES))
+def test_each_study_file_expands_to_configs_x_tasks_x_seeds(path: str) -> None:
+    n_configs, tasks, n_seeds = STUDIES[path]
+    study = load_study(path)
+    assert len(study.runs) == n_configs * len(tasks) * n_seeds
+    assert {run.task for run in study.runs} == tasks
+    assert len({run.config for run in study.runs}) == n_configs
+    assert len({run.folder for run in study.runs}) == len(study.runs)
+
+
+def test_the_paper_study_runs_at_the_paper_budget() -> None:
+    study = load_study("benchmarks/study_paper.yml")
+    assert {run.n_iterations for run in study.runs} == {200} and all(not run.params for run in study.runs)
+    methods = {Path(run.config).stem for run in study.runs}
+    for method in ("sac", "rarl", "qarl", "mixedne_ld", "cat"):
+        assert {method, f"{method}_uacer"} <= methods
