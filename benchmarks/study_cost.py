@@ -1,0 +1,84 @@
+"""Estimated compute of a study's runs, from the step costs measured on this machine (CPU, 3 x 256 networks).
+
+    python benchmarks/study_cost.py benchmarks/study_paper.yml benchmarks/study_paper_k.yml
+
+Per run: gradient steps (per agent: (env steps - learning_starts) / train_freq) times the measured cost
+of one gradient step at the run's K and diversity, plus every env step (training and the robustness
+sweeps) at the measured rollout cost. The gradient-step costs are benchmarks/throughput.md's ms per env
+step (2 threads, one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout,
+interpolated linearly in K between the measured K = 2, 5, 10. Only runs at the paper's network size are
+estimated: smaller networks are far cheaper and not covered by these measurements.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+
+import numpy as np
+
+from sb3_uacer import experiment
+from sb3_uacer.adversarial import METHODS
+from sb3_uacer.envs import TASKS
+from sb3_uacer.sweep import load_study
+
+MEASURED_K = (2, 5, 10)
+GRADIENT_MS = {False: (14.7, 28.5, 40.9), True: (16.5, 31.5, 60.1)}
+"""ms per gradient step by diversity, at K = 2, 5, 10 (throughput.md, 2 threads, minus rollout)."""
+ROLLOUT_MS = 1.5
+"""ms per training env step outside the gradient step (PERFORMANCE.md: 1.3-1.7 ms)."""
+EVAL_MS = 0.9
+"""ms per robustness-sweep env step (predict + physics; 0.6 ms measured with 2 x 64 on cartpole)."""
+ONE_THREAD = 1.47
+"""1-thread / 2-thread time of a gradient step (PERFORMANCE.md: SB3 SAC 43.3 / 29.5 ms)."""
+
+
+def run_hours(config: dict, task: str, n_iterations: int) -> tuple[float, str]:
+    """Hours of one run on 2 threads, and its kind (for the summary)."""
+    agent = config["protagonist"]
+    policy_kwargs = agent.get("policy_kwargs", {})
+    if policy_kwargs.get("net_arch") != [256, 256, 256]:
+        raise SystemExit(f"{config['source']}: only 3 x 256 runs are estimated, got {policy_kwargs}")
+    k, diversity = policy_kwargs.get("n_critics", 5), policy_kwargs.get("diversity", True)
+    horizon = TASKS[task][1].get("horizon", 500)
+    agents = 2 if METHODS[config["method"]].needs_adversary else 1
+    env_steps = n_iterations * config["episodes_per_agent"] * horizon
+    gradient_steps = max(env_steps - agent.get("learning_starts", 100), 0) / agent.get("train_freq", 1)
+    gradient_ms = float(np.interp(k, MEASURED_K, GRADIENT_MS[diversity]))
+    evaluation = config["evaluation"].get("every_iterations", 5)
+    grid_points = 121
+    eval_steps = (n_iterations // evaluation) * grid_points * horizon
+    ms = agents * (gradient_steps * gradient_ms + env_steps * ROLLOUT_MS) + eval_steps * EVAL_MS
+    kind = f"{'adversarial' if agents == 2 else 'single agent'}, K = {k}{' diverse' if diversity else ''}"
+    return ms / 3.6e6, kind
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("studies", nargs="+")
+    args = parser.parse_args()
+    kinds: dict[str, list[float]] = defaultdict(list)
+    for path in args.studies:
+        for run in load_study(path).runs:
+            config = experiment.load_config(run.config, run.task, list(run.params))
+            hours, kind = run_hours(config, run.task, run.n_iterations)
+            kinds[kind].append(hours)
+    print(
+        "| runs | kind | hours per run (2 threads) | machine-hours (2 threads) | core-hours (1 thread per run) |"
+    )
+    print("|---|---|---|---|---|")
+    total = 0.0
+    for kind, hours in sorted(kinds.items()):
+        total += sum(hours)
+        print(
+            f"| {len(hours)} | {kind} | {np.mean(hours):.1f} | {sum(hours):.0f} | "
+            f"{sum(hours) * ONE_THREAD:.0f} |"
+        )
+    n_runs = sum(len(hours) for hours in kinds.values())
+    print(f"| {n_runs} | all | | {total:.0f} | {total * ONE_THREAD:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
