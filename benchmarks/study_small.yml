@@ -7,11 +7,11 @@
 # Methods: SAC, RARL, QARL (SAC agents: K = 2, min target, no diversity), QARL + UACER (K = 5 diverse
 # critics, TDU) and its ablations w/o ensemble (K = 2) and w/o TDU (min over K = 5); 3 seeds.
 # Tasks: the cheap adversarial Pendulum at its configs' budget (20 iterations of 1 episode per agent),
-# and dm_control cartpole *swingup* (dense): at this budget (20 iterations x 2 episodes x 500 steps =
-# 20k protagonist steps) the sparse swing-up gives SAC no reward to learn from (see the results).
+# and dm_control cartpole *swingup* (dense): at this budget (15 iterations x 2 episodes x 500 steps =
+# 15k protagonist steps) the sparse swing-up gives SAC no reward to learn from (see the results).
 # Cartpole agents are shrunk the same way for every method: 2 x 64 networks, batch 128, one gradient
-# step per env step, learning rates 1e-3, updates from 1000 transitions. The full paper budget is
-# benchmarks/study_paper.yml.
+# step per 2 env steps, learning rates 1e-3, updates from 1000 transitions; robustness sweeps after
+# iterations 5, 10 and 15. The full paper budget is benchmarks/study_paper.yml.
 output: runs/study_small
 report: benchmarks/results/study_small
 configs:
@@ -27,15 +27,15 @@ workers: 2
 threads_per_run: 1
 task_params:
   CartpoleSwingup:
-    - "n_iterations:20"
+    - "n_iterations:15"
     - "episodes_per_agent:2"
     - "evaluation:{every_iterations: 5, n_eval_episodes: 1, deterministic: false}"
     - "protagonist.policy_kwargs.net_arch:[64, 64]"
     - "adversary.policy_kwargs.net_arch:[64, 64]"
     - "protagonist.batch_size:128"
     - "adversary.batch_size:128"
-    - "protagonist.train_freq:1"
-    - "adversary.train_freq:1"
+    - "protagonist.train_freq:2"
+    - "adversary.train_freq:2"
     - "protagonist.learning_starts:1000"
     - "adversary.learning_starts:1000"
     - "protagonist.actor_learning_starts:1000"
