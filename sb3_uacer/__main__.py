@@ -121,7 +121,11 @@ def train_command(argv: list[str]) -> None:
 
 
 def worst_case_command(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="python -m sb3_uacer worst-case", description=worst_case.__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_uacer worst-case",
+        description=f"{worst_case.__doc__}\nThe adversary is a fresh agent with the run's adversary settings "
+        "(experiment.worst_case_adversary).",
+    )
     parser.add_argument("run_dir", type=Path, help="a run folder written by `train` (with config.json)")
     parser.add_argument("-M", "--iterations", type=int, default=10, help="adversary training iterations (M)")
     parser.add_argument("--episodes-per-iteration", type=int, default=5)
@@ -138,6 +142,7 @@ def worst_case_command(argv: list[str]) -> None:
         args.iterations,
         args.episodes_per_iteration,
         args.eval_episodes,
+        make_adversary=experiment.worst_case_adversary(config, meta["seed"]),
         seed=meta["seed"],
     )
     (args.run_dir / "worst_case.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")

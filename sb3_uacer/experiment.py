@@ -190,6 +190,24 @@ def agent_policy(
     return policy, {**settings, "policy_kwargs": policy_kwargs}
 
 
+def worst_case_adversary(config: dict[str, Any], seed: int) -> Callable[[AdversaryView], Any]:
+    """A factory of the worst-case adversary of a run: a fresh agent with the run's adversary settings.
+
+    Its entropy temperature is learned as the protagonist's is (QARL's per-episode temperature is part
+    of QARL's training, not of the worst case, where the appended temperature is 0).
+    """
+    algo = ALGOS[config["algo"]]
+    settings = dict(config["adversary"])
+    if settings.get("ent_coef") == "observation":
+        settings["ent_coef"] = config["protagonist"].get("ent_coef", "auto")
+
+    def make(env: AdversaryView) -> Any:
+        policy, kwargs = agent_policy(algo, METHODS["rarl"], "adversary", settings)
+        return algo(policy, env, seed=seed + 20_000, **kwargs)
+
+    return make
+
+
 def build_trainer(
     config: dict[str, Any],
     task: str,

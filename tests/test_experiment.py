@@ -204,3 +204,16 @@ def test_every_ablation_builds_what_it_names(path: Path) -> None:
             assert model.aggregation == make_aggregation(
                 aggregation, **config["protagonist"].get("aggregation_kwargs", {})
             )
+
+
+def test_the_worst_case_adversary_has_the_runs_adversary_settings_and_a_learned_temperature() -> None:
+    from sb3_uacer.envs import AdversaryView
+
+    config = experiment.load_config("zoo_configs/adversarial/qarl.yml", "Pendulum")
+    assert config["adversary"]["ent_coef"] == "observation"
+    adversary = experiment.worst_case_adversary(config, seed=3)(
+        AdversaryView(experiment.task_env("Pendulum", config))
+    )
+    assert adversary.policy.net_arch == [64, 64] and adversary.critic.n_critics == 2
+    assert adversary.learning_rate == pytest.approx(1e-3) and adversary.log_ent_coef is not None
+    assert not adversary.temperature_from_observation and adversary.seed == 20_003
