@@ -167,7 +167,7 @@ def test_a_qarl_run_evaluates_with_temperature_zero(tmp_path: Path) -> None:
 
 ABLATIONS = sorted(Path("zoo_configs/adversarial/ablations").glob("*.yml"))
 EXPECTED_ABLATION = {  # file stem: (K, aggregation, diversity) of the paper-size agents
-    "wo_ensemble": (2, "min", False),
+    "wo_ensemble": (2, "tdu", True),
     "wo_tdu": (5, "min", True),
     "wo_diversity": (5, "tdu", False),
     "beta_zero": (5, "mean", True),

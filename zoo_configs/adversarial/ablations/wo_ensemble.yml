@@ -1,4 +1,6 @@
-# Ablation of UACER on QARL: w/o ensemble: SAC's two critics and min target (diversity off).
+# Ablation of UACER on QARL: w/o ensemble: SAC's two critics (K = 2) instead of the K = 5 ensemble;
+# TDU and diversity kept (the paper's single-variable ablation; with the min target and no diversity
+# this would be QARL with SAC agents, zoo_configs/adversarial/qarl.yml).
 #
 #   python -m sb3_uacer train --config zoo_configs/adversarial/ablations/wo_ensemble.yml --env HopperHop --seed 0
 #
@@ -17,14 +19,16 @@ agent: &agent
   actor_learning_starts: 5000
   uniform_warmup: false
   train_freq: 3
-  policy_kwargs: {net_arch: [256, 256, 256], n_critics: 2, diversity: false}
-  aggregation: min
+  policy_kwargs: {net_arch: [256, 256, 256], n_critics: 2, diversity: true}
+  aggregation: tdu
+  aggregation_kwargs: {beta0: 0.85, beta_min: 0.15, decay: 3.0}
 
 pendulum_agent: &pendulum_agent
   learning_rate: !!float 1e-3
   learning_starts: 200
-  policy_kwargs: {net_arch: [64, 64], n_critics: 2, diversity: false}
-  aggregation: min
+  policy_kwargs: {net_arch: [64, 64], n_critics: 2, diversity: true}
+  aggregation: tdu
+  aggregation_kwargs: {beta0: 0.85, beta_min: 0.15, decay: 3.0}
 
 CartpoleSwingupSparse:
   method: qarl
