@@ -55,7 +55,7 @@ import tempfile
 import time
 import traceback
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
@@ -397,11 +397,17 @@ class Progress:
         self.bar.close()
 
 
-def run_local(runs: list[Run], workers: int, threads: int, progress: Progress) -> dict[Run, str | None]:
+def run_local(
+    runs: list[Run],
+    workers: int,
+    threads: int,
+    progress: Progress,
+    worker: Callable[[Run, int, Connection], None] = _pool_worker,
+) -> dict[Run, str | None]:
     """Each run in a fresh spawned process, ``workers`` at a time; returns each run's error or None.
 
     One process per run (rather than a pool that reuses them) keeps a crash, a leak or a kill to its
-    own run.
+    own run: a process that dies without reporting (killed, out of memory) is a failed run.
     """
     context = multiprocessing.get_context("spawn")
     pending = list(reversed(runs))
@@ -412,7 +418,7 @@ def run_local(runs: list[Run], workers: int, threads: int, progress: Progress) -
             while pending and len(active) < workers:
                 run = pending.pop()
                 receiver, sender = context.Pipe(duplex=False)
-                process = context.Process(target=_pool_worker, args=(run, threads, sender), name=run.name)
+                process = context.Process(target=worker, args=(run, threads, sender), name=run.name)
                 with _environment(thread_variables(threads)):
                     process.start()
                 sender.close()
@@ -420,10 +426,12 @@ def run_local(runs: list[Run], workers: int, threads: int, progress: Progress) -
                 progress.started(run)
             for sentinel in wait(list(active)):
                 process, receiver, run = active.pop(sentinel)
-                reported = receiver.poll()
-                error = receiver.recv() if reported else _exit_message(process.exitcode)
-                receiver.close()
                 process.join()
+                try:
+                    error = receiver.recv()
+                except EOFError:  # it died before it could report
+                    error = _exit_message(process.exitcode)
+                receiver.close()
                 results[run] = error
                 progress.ended(run, error)
     finally:

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 from collections.abc import Iterator
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 import pytest
@@ -264,3 +265,21 @@ def test_a_missing_key_stops_the_command(tmp_path: Path, capsys: pytest.CaptureF
         f"error: {path}: missing key 'seeds'; required: output, configs, tasks, seeds"
         in capsys.readouterr().err
     )
+
+
+def _die_on_seed_zero(run: sweep.Run, threads: int, results: Connection) -> None:
+    """A run process that dies without reporting (as a kill or the OOM killer does) for seed 0."""
+    if run.seed == 0:
+        os._exit(3)
+    results.send(None)
+
+
+def test_a_run_process_that_dies_is_a_failed_run_and_the_others_go_on(tmp_path: Path) -> None:
+    runs = list(sweep.load_study(write_tiny_study(tmp_path)).runs)
+    progress = sweep.Progress(len(runs), 0)
+    results = sweep.run_local(runs, 2, 1, progress, worker=_die_on_seed_zero)
+    progress.close()
+    assert {run.seed: error for run, error in results.items()} == {
+        0: "the run's process exited with code 3 before reporting",
+        1: None,
+    }
