@@ -504,7 +504,7 @@ def write_report(study: Study, runs: list[Run]) -> Report:
             link = Path(tree) / run.name
             link.parent.mkdir(parents=True, exist_ok=True)
             link.symlink_to(run.folder, target_is_directory=True)
-        result = report(tree, study.report)
+        result = report(tree, study.report, title=f"Robustness report of {study.output} (study {study.path})")
     result.notes = [note.replace(tree, str(study.output)) for note in result.notes]
     return result
 

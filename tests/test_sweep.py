@@ -74,7 +74,8 @@ def test_the_local_pool_trains_every_run_and_writes_the_report(tiny_study: Path)
     assert {method: entry["seeds"] for method, entry in summary.items()} == {
         label: [0, 1] for label in labels
     }
-    assert (output / "report" / "report.md").is_file()
+    heading = (output / "report" / "report.md").read_text().splitlines()[0]
+    assert heading == f"# Robustness report of {output} (study {tiny_study})"
 
 
 def test_a_second_sweep_skips_the_finished_runs(tiny_study: Path, capsys: pytest.CaptureFixture[str]) -> None:

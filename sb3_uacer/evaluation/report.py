@@ -171,11 +171,15 @@ def _write(path: Path, text: str, result: Report) -> None:
 
 
 def report(
-    runs_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], methods: list[str] | None = None
+    runs_dir: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    methods: list[str] | None = None,
+    title: str | None = None,
 ) -> Report:
     """Write every figure and table of ``runs_dir``'s runs to ``out_dir`` (see the module docstring).
 
     :param methods: the methods to show, in this order; None shows every method, sorted by name.
+    :param title: the heading of report.md; None: "Robustness report of <runs_dir>"
     """
     runs, notes = load_runs(runs_dir)
     out_dir = Path(out_dir)
@@ -255,7 +259,7 @@ def report(
     figures = [f"- [{path.name}]({path.name})" for path in result.files if path.suffix == ".png"]
     text = "\n".join(
         [
-            f"# Robustness report of {runs_dir}",
+            f"# {title or f'Robustness report of {runs_dir}'}",
             "",
             *sections,
             "## Figures",
