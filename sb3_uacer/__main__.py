@@ -25,6 +25,7 @@ QUICKSTART_CONFIG = {
     "Pendulum": {
         "method": "qarl",
         "algo": "uacer_sac",
+        "label": "qarl_uacer",
         "n_iterations": 20,
         "episodes_per_agent": 1,
         "method_kwargs": {"performance_lower_bound": -400.0},
