@@ -1,8 +1,8 @@
-"""``python -m sb3_uacer``: the quick-start job, and the ``train`` / ``worst-case`` / ``report`` commands.
+"""``python -m sb3_uacer``: the quick-start job, and the ``train`` / ``worst-case`` / ``report`` / ``sweep`` commands.
 
 With no command (or only options) it trains UACER on QARL on the cheap adversarial Pendulum, runs the
 robustness evaluation and writes the report; see ``python -m sb3_uacer train -h`` for runs from
-``zoo_configs/adversarial/*.yml``.
+``zoo_configs/adversarial/*.yml`` and ``python -m sb3_uacer sweep -h`` for studies of many runs.
 """
 
 from __future__ import annotations
