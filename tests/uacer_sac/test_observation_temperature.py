@@ -19,17 +19,34 @@ from sb3_uacer.common.observation_temperature import (
 from sb3_uacer.envs import ProtagonistView, make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
 
+REWARD, LOG_PROB = 0.5, -1.3
+ALPHAS = th.tensor([0.1, 0.2, 0.3, 0.4])
+NEXT_ALPHAS = th.tensor([0.1, 0.2, 0.3, 0.5])  # a different next temperature shows which one the target uses
+
 
 def view() -> ProtagonistView:
     return ProtagonistView(lambda: TemperatureEnv(make_shared_env("Pendulum", horizon=20)))
 
 
+def feed_fixed_batch(model: SAC) -> None:
+    """Make ``model.train`` see one fixed batch with temperatures ALPHAS / NEXT_ALPHAS and log pi = LOG_PROB."""
+    model.set_logger(configure(None, []))
+    model.critic_target.load_state_dict(model.critic.state_dict())
+    batch = ReplayBufferSamples(
+        observations=th.cat([th.zeros(4, 3), ALPHAS[:, None]], dim=1),
+        actions=th.zeros(4, 1),
+        next_observations=th.cat([th.ones(4, 3), NEXT_ALPHAS[:, None]], dim=1),
+        dones=th.zeros(4, 1),
+        rewards=th.full((4, 1), REWARD),
+    )
+    model.replay_buffer.sample = lambda batch_size, env=None: batch
+    model.replay_buffer.size = lambda: 4
+    action = th.zeros(4, 1, requires_grad=True)
+    model.actor.action_dist.log_prob_from_params = lambda mean, log_std: (action, th.full((4,), LOG_PROB))
+
+
 def test_per_sample_temperatures_reach_the_target_and_the_actor_loss() -> None:
-    values, reward, gamma, log_prob, progress = [1.0, 2.0, 4.0], 0.5, 0.9, -1.3, 0.4
-    alphas = th.tensor([0.1, 0.2, 0.3, 0.4])
-    next_alphas = th.tensor(
-        [0.1, 0.2, 0.3, 0.5]
-    )  # a different next temperature shows which one the target uses
+    values, gamma, progress = [1.0, 2.0, 4.0], 0.9, 0.4
     model = UACERSAC(
         "MlpPolicy",
         view(),
@@ -40,36 +57,24 @@ def test_per_sample_temperatures_reach_the_target_and_the_actor_loss() -> None:
         policy_kwargs=dict(net_arch=[8], n_critics=3),
     )
     assert model.ent_coef_optimizer is None and model.log_ent_coef is None
-    model.set_logger(configure(None, []))
     with th.no_grad():
         for p in model.critic.parameters():
             p.zero_()
         model.critic.q_networks.out_bias.copy_(th.tensor(values).view(-1, 1))
-    model.critic_target.load_state_dict(model.critic.state_dict())
-    batch = ReplayBufferSamples(
-        observations=th.cat([th.zeros(4, 3), alphas[:, None]], dim=1),
-        actions=th.zeros(4, 1),
-        next_observations=th.cat([th.ones(4, 3), next_alphas[:, None]], dim=1),
-        dones=th.zeros(4, 1),
-        rewards=th.full((4, 1), reward),
-    )
-    model.replay_buffer.sample = lambda batch_size, env=None: batch
-    model.replay_buffer.size = lambda: 4
-    action = th.zeros(4, 1, requires_grad=True)
-    model.actor.action_dist.log_prob_from_params = lambda mean, log_std: (action, th.full((4,), log_prob))
+    feed_fixed_batch(model)
     model.set_training_progress(progress)
     model.train(gradient_steps=1, batch_size=4)
     model._record_train_stats()
 
     q = np.array(values)
     aggregate = q.mean() + (0.85 * math.exp(-3 * progress) + 0.15) * q.std(ddof=1)
-    target = reward + gamma * (aggregate - next_alphas.numpy() * log_prob)
+    target = REWARD + gamma * (aggregate - NEXT_ALPHAS.numpy() * LOG_PROB)
     critic_loss = 0.5 * sum(((c - target) ** 2).mean() for c in q)
-    actor_loss = (alphas.numpy() * log_prob - aggregate).mean()
+    actor_loss = (ALPHAS.numpy() * LOG_PROB - aggregate).mean()
     logged = model.logger.name_to_value
     assert logged["train/critic_loss"] == pytest.approx(critic_loss, rel=1e-5)
     assert logged["train/actor_loss"] == pytest.approx(actor_loss, rel=1e-5)
-    assert logged["train/ent_coef"] == pytest.approx(alphas.mean().item())
+    assert logged["train/ent_coef"] == pytest.approx(ALPHAS.mean().item())
 
 
 def test_observation_temperature_trains_saves_and_loads(tmp_path: Path) -> None:
@@ -103,9 +108,7 @@ def test_observation_temperature_needs_a_nonnegative_last_component() -> None:
 
 
 def test_sb3_sac_takes_the_per_sample_temperature_through_the_same_actor() -> None:
-    values, reward, gamma, log_prob = [1.0, 2.0], 0.5, 0.9, -1.3
-    alphas = th.tensor([0.1, 0.2, 0.3, 0.4])
-    next_alphas = th.tensor([0.1, 0.2, 0.3, 0.5])
+    values, gamma = [1.0, 2.0], 0.9
     model = SAC(
         ObservationTemperaturePolicy,
         view(),
@@ -115,28 +118,17 @@ def test_sb3_sac_takes_the_per_sample_temperature_through_the_same_actor() -> No
         policy_kwargs=dict(net_arch=[8]),
     )
     assert uses_observation_temperature(model)
-    model.set_logger(configure(None, []))
     with th.no_grad():
         for p in model.critic.parameters():
             p.zero_()
         for q_net, value in zip(model.critic.q_networks, values, strict=True):
             q_net[-1].bias.fill_(value)
-    model.critic_target.load_state_dict(model.critic.state_dict())
-    batch = ReplayBufferSamples(
-        observations=th.cat([th.zeros(4, 3), alphas[:, None]], dim=1),
-        actions=th.zeros(4, 1),
-        next_observations=th.cat([th.ones(4, 3), next_alphas[:, None]], dim=1),
-        dones=th.zeros(4, 1),
-        rewards=th.full((4, 1), reward),
-    )
-    model.replay_buffer.sample = lambda batch_size, env=None: batch
-    action = th.zeros(4, 1, requires_grad=True)
-    model.actor.action_dist.log_prob_from_params = lambda mean, log_std: (action, th.full((4,), log_prob))
+    feed_fixed_batch(model)
     model.train(gradient_steps=1, batch_size=4)
 
-    target = reward + gamma * (min(values) - next_alphas.numpy() * log_prob)
+    target = REWARD + gamma * (min(values) - NEXT_ALPHAS.numpy() * LOG_PROB)
     critic_loss = 0.5 * sum(((value - target) ** 2).mean() for value in values)
-    actor_loss = (alphas.numpy() * log_prob - min(values)).mean()
+    actor_loss = (ALPHAS.numpy() * LOG_PROB - min(values)).mean()
     logged = model.logger.name_to_value
     assert logged["train/critic_loss"] == pytest.approx(critic_loss, rel=1e-5)
     assert logged["train/actor_loss"] == pytest.approx(actor_loss, rel=1e-5)
