@@ -202,7 +202,7 @@ def worst_case_adversary(config: dict[str, Any], seed: int) -> Callable[[Adversa
         settings["ent_coef"] = config["protagonist"].get("ent_coef", "auto")
 
     def make(env: AdversaryView) -> Any:
-        policy, kwargs = agent_policy(algo, METHODS["rarl"], "adversary", settings)
+        policy, kwargs = agent_policy(algo, AdversarialMethod, "adversary", settings)
         return algo(policy, env, seed=seed + 20_000, **kwargs)
 
     return make
