@@ -32,7 +32,7 @@ from stable_baselines3 import SAC
 
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName
-from sb3_uacer.common.observation_temperature import ObservationTemperatureActor
+from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import (
     TASKS,
@@ -183,7 +183,7 @@ def agent_policy(
     policy_kwargs = {**method.policy_kwargs(agent), **settings.pop("policy_kwargs", {})}
     if algo is SAC and settings.get("ent_coef") == "observation":
         settings["ent_coef"] = 1.0
-        policy_kwargs.setdefault("actor_class", ObservationTemperatureActor)
+        policy_kwargs = observation_temperature_kwargs(policy_kwargs)
     policy: str | type = "MlpPolicy"
     if algo is SAC and any(key.startswith("actor_") for key in policy_kwargs):
         policy = ActorChoicePolicy

@@ -60,6 +60,20 @@ class ObservationTemperaturePolicy(ActorChoicePolicy):
         )
 
 
+def observation_temperature_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``policy_kwargs`` with ``ObservationTemperatureActor`` as the actor (a subclass given there stays).
+
+    What ``ent_coef="observation"`` means for either algorithm, together with a coefficient fixed at 1.
+    """
+    actor_class = policy_kwargs.get("actor_class", ObservationTemperatureActor)
+    if not issubclass(actor_class, ObservationTemperatureActor):
+        raise ValueError(
+            "ent_coef='observation' needs an ObservationTemperatureActor (or a subclass), got "
+            f"policy_kwargs actor_class={actor_class!r}"
+        )
+    return {**policy_kwargs, "actor_class": actor_class}
+
+
 def uses_observation_temperature(model: OffPolicyAlgorithm) -> bool:
     """Whether ``model`` is a SAC whose temperature is the observation's: the actor above, coefficient fixed at 1."""
     actor = getattr(model, "actor", None)

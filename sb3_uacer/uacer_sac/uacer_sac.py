@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
-from sb3_uacer.common.observation_temperature import ObservationTemperatureActor
+from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.uacer_sac.policies import EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
@@ -157,13 +157,7 @@ class UACERSAC(SAC):
         self.temperature_from_observation = self.ent_coef == "observation"
         if self.temperature_from_observation:
             # SAC's coefficient fixed at 1 times an actor that weights log pi by the observed temperature
-            actor_class = self.policy_kwargs.get("actor_class", ObservationTemperatureActor)
-            if not issubclass(actor_class, ObservationTemperatureActor):
-                raise ValueError(
-                    "ent_coef='observation' needs an ObservationTemperatureActor (or a subclass), got "
-                    f"policy_kwargs actor_class={actor_class!r}"
-                )
-            self.policy_kwargs = {**self.policy_kwargs, "actor_class": actor_class}
+            self.policy_kwargs = observation_temperature_kwargs(self.policy_kwargs)
             self.ent_coef = 1.0
             super()._setup_model()
             self.ent_coef = "observation"
