@@ -5,13 +5,67 @@ from __future__ import annotations
 import inspect
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import torch as th
 from torch import nn
+from torch.nn import functional as F
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "leaky_relu": nn.LeakyReLU, "elu": nn.ELU}
 """The activations the paper draws from for a diverse ensemble."""
+
+_IN_PLACE: dict[str, Callable[[th.Tensor], th.Tensor]] = {
+    "relu": th.relu_,
+    "leaky_relu": F.leaky_relu_,
+    "elu": F.elu_,
+}
+"""Each of ``ACTIVATIONS`` (default slopes) applied in place."""
+
+_BACKWARD_FROM_OUTPUT: dict[str, Callable[[th.Tensor, th.Tensor, th.Tensor], th.Tensor]] = {
+    "relu": lambda grad, out, grad_in: th.ops.aten.threshold_backward.grad_input(
+        grad, out, 0.0, grad_input=grad_in
+    ),
+    "leaky_relu": lambda grad, out, grad_in: th.ops.aten.leaky_relu_backward.grad_input(
+        grad, out, 0.01, True, grad_input=grad_in
+    ),
+    "elu": lambda grad, out, grad_in: th.ops.aten.elu_backward.grad_input(
+        grad, 1.0, 1.0, 1.0, True, out, grad_input=grad_in
+    ),
+}
+"""Each activation's backward computed from its output, written into ``grad_in``: the kernels
+torch's own in-place activations use (ELU's derivative is its output + 1, no second ``exp``)."""
+
+Runs = tuple[tuple[int, int, str], ...]
+"""Runs of consecutive members that share an activation: (start, end, name) along dim 0."""
+
+
+class MemberActivations(th.autograd.Function):
+    """Each run of members gets its own activation, in place on one tensor.
+
+    Autograd cannot record in-place activations of several slices of one tensor (they share one
+    version counter), and activating each slice apart and concatenating costs a copy in the
+    forward and another in the backward. This function activates the slices in place and
+    computes the backward from the output, as ``nn.ReLU(inplace=True)``, ``nn.LeakyReLU`` and
+    ``nn.ELU(inplace=True)`` do.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, hidden: th.Tensor, runs: Runs) -> th.Tensor:
+        for start, end, name in runs:
+            _IN_PLACE[name](hidden[start:end])
+        ctx.mark_dirty(hidden)
+        ctx.save_for_backward(hidden)
+        ctx.runs = runs
+        return hidden
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, None]:
+        (out,) = ctx.saved_tensors
+        grad_in = th.empty_like(out)
+        for start, end, name in ctx.runs:
+            _BACKWARD_FROM_OUTPUT[name](grad[start:end], out[start:end], grad_in[start:end])
+        return grad_in, None
 
 
 def draw_activations(n_members: int, n_layers: int, generator: th.Generator | None = None) -> list[list[str]]:
@@ -21,14 +75,41 @@ def draw_activations(n_members: int, n_layers: int, generator: th.Generator | No
     return [[names[code] for code in row] for row in codes.tolist()]
 
 
+def check_activations(
+    activations: Sequence[Sequence[str]], n_members: int, n_layers: int, name: str = "activations"
+) -> None:
+    """Raise if ``activations`` is not one known name per member and hidden layer."""
+    if len(activations) != n_members or any(len(row) != n_layers for row in activations):
+        raise ValueError(
+            f"{name} must hold {n_members} lists (one per member) of {n_layers} names "
+            f"(one per hidden layer), got {activations!r}"
+        )
+    unknown = sorted({entry for row in activations for entry in row} - set(ACTIVATIONS))
+    if unknown:
+        raise ValueError(f"unknown {name} {unknown}; allowed: {', '.join(ACTIVATIONS)}")
+
+
+def member_groups(n_members: int, n_threads: int) -> list[int]:
+    """Sizes of the member groups that each get one batched matmul per layer.
+
+    A batched matmul shares its batch (member) dimension out among the threads, so K = 5 on 2
+    threads costs like K = 6; the members are split into a multiple of the thread count plus
+    the rest, each group a full pass of its own (the members never mix).
+    """
+    rest = n_members % n_threads
+    if n_members <= n_threads or rest == 0:
+        return [n_members]
+    return [n_members - rest, rest]
+
+
 class EnsembleMLP(nn.Module):
     """K independent MLPs ``input_dim -> hidden_dims -> 1`` stored as stacked weights.
 
     Hidden layer ``l`` holds ``weight_l`` of shape ``(K, in, out)`` and ``bias_l`` of shape
-    ``(K, 1, out)``; the forward pass is one batched matmul per layer for all members. Members
-    may use different activations per layer (``activations[k][l]``): consecutive members that
-    share one are activated together on a slice, so the cost grows with the number of runs,
-    not with K.
+    ``(K, 1, out)``; the forward pass is one batched matmul per layer for all members (per
+    group of members, see ``member_groups``). Members may use different activations per layer
+    (``activations[k][l]``): consecutive members that share one form a run, activated by one
+    kernel call (``MemberActivations``), so the cost grows with the number of runs, not with K.
 
     :param n_members: K, the number of members
     :param input_dim: size of the (shared) input
@@ -53,9 +134,12 @@ class EnsembleMLP(nn.Module):
         super().__init__()
         if len(hidden_dims) == 0:
             raise ValueError("an ensemble critic needs at least one hidden layer, got net_arch=[]")
+        if activations is not None:
+            check_activations(activations, n_members, len(hidden_dims))
         self.n_members = n_members
         self.diverse_init = diverse_init
         self.init_noise = init_noise
+        self.activations = None if activations is None else [list(row) for row in activations]
         dims = [input_dim, *hidden_dims]
         self.weights = nn.ParameterList(
             nn.Parameter(th.empty(n_members, d_in, d_out)) for d_in, d_out in itertools.pairwise(dims)
@@ -63,39 +147,35 @@ class EnsembleMLP(nn.Module):
         self.biases = nn.ParameterList(nn.Parameter(th.empty(n_members, 1, d_out)) for d_out in dims[1:])
         self.out_weight = nn.Parameter(th.empty(n_members, 1, dims[-1]))
         self.out_bias = nn.Parameter(th.empty(n_members, 1))
-        self.activation_runs = nn.ModuleList(
-            self._make_runs(activations, activation_fn, layer, n_members) for layer in range(len(hidden_dims))
-        )
-        self._run_bounds = [self._bounds(activations, layer, n_members) for layer in range(len(hidden_dims))]
-        self._run_sizes = [[end - start for start, end in bounds] for bounds in self._run_bounds]
+        # One activation for all members (no draw): applied in place, as the matmul output it
+        # overwrites is needed by no backward.
+        inplace = "inplace" in inspect.signature(activation_fn).parameters
+        self.activation = activation_fn(inplace=True) if inplace else activation_fn()
+        self._plans: dict[int, list[tuple[int, list[Runs]]]] = {}
         self.reset_parameters()
 
-    @staticmethod
-    def _bounds(activations: Sequence[Sequence[str]] | None, layer: int, k: int) -> list[tuple[int, int]]:
-        """Start and end member index of each run of equal activations in one layer."""
-        if activations is None:
-            return [(0, k)]
-        column = [activations[m][layer] for m in range(k)]
-        starts = [m for m in range(k) if m == 0 or column[m] != column[m - 1]]
-        return list(itertools.pairwise([*starts, k]))
+    def activation_runs(self, layer: int, start: int = 0, end: int | None = None) -> Runs:
+        """The runs of equal activations of members ``start:end`` in one hidden layer."""
+        end = self.n_members if end is None else end
+        if self.activations is None:
+            return ()
+        column = [self.activations[m][layer] for m in range(start, end)]
+        starts = [i for i in range(len(column)) if i == 0 or column[i] != column[i - 1]]
+        return tuple((a, b, column[a]) for a, b in itertools.pairwise([*starts, len(column)]))
 
-    @classmethod
-    def _make_runs(
-        cls,
-        activations: Sequence[Sequence[str]] | None,
-        activation_fn: type[nn.Module],
-        layer: int,
-        k: int,
-    ) -> nn.ModuleList:
-        classes = (
-            [activation_fn]
-            if activations is None
-            else [ACTIVATIONS[activations[start][layer]] for start, _ in cls._bounds(activations, layer, k)]
-        )
-        if len(classes) == 1 and "inplace" in inspect.signature(classes[0]).parameters:
-            # A single run activates the whole matmul output, which no backward needs: in place.
-            return nn.ModuleList([classes[0](inplace=True)])
-        return nn.ModuleList(activation() for activation in classes)
+    def _plan(self) -> list[tuple[int, list[Runs]]]:
+        """Per member group: its size and its activation runs per layer (cached per thread count)."""
+        n_threads = th.get_num_threads()
+        if n_threads not in self._plans:
+            plan, start = [], 0
+            for size in member_groups(self.n_members, n_threads):
+                runs = [
+                    self.activation_runs(layer, start, start + size) for layer in range(len(self.weights))
+                ]
+                plan.append((size, runs))
+                start += size
+            self._plans[n_threads] = plan
+        return self._plans[n_threads]
 
     def reset_parameters(self) -> None:
         """Initialise every member.
@@ -119,14 +199,17 @@ class EnsembleMLP(nn.Module):
                     weight.uniform_(-base, base)
                     bias.uniform_(-base, base)
 
-    def _activate(self, layer: int, hidden: th.Tensor) -> th.Tensor:
-        """One activation call per run of members; in place when a single run covers all."""
-        runs = self.activation_runs[layer]
+    def _activate(self, hidden: th.Tensor, runs: Runs) -> th.Tensor:
+        """Activate a matmul output in place (no backward needs it, only the activation's output)."""
+        if self.activations is None:
+            return self.activation(hidden)
         if len(runs) == 1:
-            return runs[0](hidden)
-        # split (not slicing) so that the backward is one cat, not a zero-padded tensor per run
-        parts = hidden.split(self._run_sizes[layer])
-        return th.cat([fn(part) for fn, part in zip(runs, parts, strict=True)])
+            return _IN_PLACE[runs[0][2]](hidden)
+        if not th.is_grad_enabled():
+            for start, end, name in runs:
+                _IN_PLACE[name](hidden[start:end])
+            return hidden
+        return MemberActivations.apply(hidden, runs)
 
     def forward(self, x: th.Tensor, detach_weights: bool = False) -> th.Tensor:
         """Evaluate all members on the shared input ``x`` of shape ``(batch, input_dim)``.
@@ -138,10 +221,16 @@ class EnsembleMLP(nn.Module):
         params = [*self.weights, *self.biases, self.out_weight, self.out_bias]
         if detach_weights:
             params = [p.detach() for p in params]
+        plan = self._plan()
+        # split, not slicing: the backward of a split is one cat, that of each slice a full-size zero tensor
+        sizes = [size for size, _ in plan]
+        per_group = [params] if len(plan) == 1 else zip(*(p.split(sizes) for p in params), strict=True)
         n_hidden = len(self.weights)
-        weights, biases = params[:n_hidden], params[n_hidden : 2 * n_hidden]
-        out_weight, out_bias = params[-2], params[-1]
-        hidden = self._activate(0, th.baddbmm(biases[0], x.expand(self.n_members, *x.shape), weights[0]))
-        for layer in range(1, n_hidden):
-            hidden = self._activate(layer, th.baddbmm(biases[layer], hidden, weights[layer]))
-        return (hidden * out_weight).sum(dim=-1) + out_bias
+        outputs = []
+        for (size, runs), group in zip(plan, per_group, strict=True):
+            weights, biases = group[:n_hidden], group[n_hidden : 2 * n_hidden]
+            hidden = x.expand(size, *x.shape)
+            for layer in range(n_hidden):
+                hidden = self._activate(th.baddbmm(biases[layer], hidden, weights[layer]), runs[layer])
+            outputs.append((hidden * group[-2]).sum(dim=-1) + group[-1])
+        return outputs[0] if len(outputs) == 1 else th.cat(outputs)

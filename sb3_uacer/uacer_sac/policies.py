@@ -14,7 +14,7 @@ from stable_baselines3.sac.policies import Actor
 from torch import nn
 
 from sb3_uacer.common.policies import ActorChoicePolicy
-from sb3_uacer.common.torch_layers import ACTIVATIONS, EnsembleMLP, draw_activations
+from sb3_uacer.common.torch_layers import EnsembleMLP, check_activations, draw_activations
 
 DEFAULT_NET_ARCH = [256, 256, 256]
 """The paper's actor and critic architecture: 3 hidden layers of 256 units."""
@@ -137,7 +137,7 @@ class UACERPolicy(ActorChoicePolicy):
         if diversity and critic_activations is None:
             critic_activations = draw_activations(n_critics, len(critic_arch))
         if critic_activations is not None:
-            self._check_activations(critic_activations, n_critics, len(critic_arch))
+            check_activations(critic_activations, n_critics, len(critic_arch), name="critic activations")
         if optimizer_kwargs is None:
             optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
         # Plain attributes may be set before nn.Module.__init__; make_critic (called from the
@@ -167,18 +167,6 @@ class UACERPolicy(ActorChoicePolicy):
             actor_optimizer_class=actor_optimizer_class,
             actor_optimizer_kwargs=actor_optimizer_kwargs,
         )
-
-    @staticmethod
-    def _check_activations(activations: list[list[str]], n_critics: int, n_layers: int) -> None:
-        shape_ok = len(activations) == n_critics and all(len(row) == n_layers for row in activations)
-        if not shape_ok:
-            raise ValueError(
-                f"critic_activations must hold {n_critics} lists (one per critic) of {n_layers} names "
-                f"(one per hidden layer), got {activations!r}"
-            )
-        unknown = sorted({name for row in activations for name in row} - set(ACTIVATIONS))
-        if unknown:
-            raise ValueError(f"unknown critic activations {unknown}; allowed: {', '.join(ACTIVATIONS)}")
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> EnsembleCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)

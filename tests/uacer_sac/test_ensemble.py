@@ -1,16 +1,25 @@
 """The vectorized ensemble equals K independent MLPs, and diversity does what it says."""
 
+from collections.abc import Iterator
+
 import pytest
 import torch as th
 from torch import nn
 
-from sb3_uacer.common.torch_layers import ACTIVATIONS, EnsembleMLP, draw_activations
+from sb3_uacer.common.torch_layers import (
+    ACTIVATIONS,
+    EnsembleMLP,
+    MemberActivations,
+    draw_activations,
+    member_groups,
+)
 
 MIXED = [
     ["relu", "elu", "leaky_relu"],
     ["relu", "relu", "elu"],
     ["elu", "relu", "elu"],
     ["leaky_relu", "leaky_relu", "relu"],
+    ["elu", "leaky_relu", "relu"],
 ]
 
 
@@ -28,17 +37,30 @@ def member_as_mlp(ensemble: EnsembleMLP, k: int, activations: list[str]) -> nn.S
     return nn.Sequential(*layers, out)
 
 
+@pytest.fixture
+def two_threads() -> Iterator[None]:
+    before = th.get_num_threads()
+    th.set_num_threads(2)
+    yield
+    th.set_num_threads(before)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("activations", [MIXED, None])
-def test_vectorized_equals_independent_mlps(activations: list[list[str]] | None) -> None:
+def test_vectorized_equals_independent_mlps(
+    activations: list[list[str]] | None, threads: int, request: pytest.FixtureRequest
+) -> None:
+    if threads == 2:
+        request.getfixturevalue("two_threads")  # 5 members on 2 threads: groups of 4 and 1
     th.manual_seed(0)
-    ensemble = EnsembleMLP(4, 6, [8, 7, 5], activations=activations, diverse_init=True).double()
-    names = activations or [["relu"] * 3] * 4
-    mlps = [member_as_mlp(ensemble, k, names[k]) for k in range(4)]
+    ensemble = EnsembleMLP(5, 6, [8, 7, 5], activations=activations, diverse_init=True).double()
+    names = activations or [["relu"] * 3] * 5
+    mlps = [member_as_mlp(ensemble, k, names[k]) for k in range(5)]
     x = th.randn(10, 6, dtype=th.float64, requires_grad=True)
-    weights = th.randn(4, 10, dtype=th.float64)
+    weights = th.randn(5, 10, dtype=th.float64)
 
     out = ensemble(x)
-    assert out.shape == (4, 10)
+    assert out.shape == (5, 10)
     (out * weights).sum().backward()
     x_grad = x.grad.clone()
     x.grad = None
@@ -84,12 +106,38 @@ def test_diverse_init_differs_per_member_and_plain_init_is_linear_like() -> None
 
 
 def test_activation_runs_group_consecutive_members() -> None:
-    ensemble = EnsembleMLP(4, 3, [4, 4, 4], activations=MIXED)
-    assert ensemble._run_bounds[0] == [(0, 2), (2, 3), (3, 4)]
-    assert ensemble._run_bounds[1] == [(0, 1), (1, 3), (3, 4)]
-    assert [type(m).__name__ for m in ensemble.activation_runs[0]] == ["ReLU", "ELU", "LeakyReLU"]
-    single = EnsembleMLP(4, 3, [4], activations=None)
-    assert len(single.activation_runs[0]) == 1
+    ensemble = EnsembleMLP(5, 3, [4, 4, 4], activations=MIXED)
+    assert ensemble.activation_runs(0) == ((0, 2, "relu"), (2, 3, "elu"), (3, 4, "leaky_relu"), (4, 5, "elu"))
+    assert ensemble.activation_runs(1) == ((0, 1, "elu"), (1, 3, "relu"), (3, 5, "leaky_relu"))
+    assert ensemble.activation_runs(1, start=1, end=4) == ((0, 2, "relu"), (2, 3, "leaky_relu"))
+    assert EnsembleMLP(4, 3, [4], activations=None).activation_runs(0) == ()
+
+
+def test_member_groups_fill_the_threads() -> None:
+    assert member_groups(5, 2) == [4, 1]
+    assert member_groups(7, 2) == [6, 1]
+    assert member_groups(10, 4) == [8, 2]
+    assert member_groups(4, 2) == [4]
+    assert member_groups(10, 2) == [10]
+    assert member_groups(3, 4) == [3]
+    assert member_groups(5, 1) == [5]
+
+
+def test_member_activations_match_the_modules_and_their_gradients() -> None:
+    th.manual_seed(2)
+    hidden = th.randn(5, 7, 3, dtype=th.float64, requires_grad=True)
+    runs = ((0, 2, "elu"), (2, 3, "relu"), (3, 5, "leaky_relu"))
+    assert th.autograd.gradcheck(lambda h: MemberActivations.apply(h.clone(), runs), (hidden,))
+    out = MemberActivations.apply(hidden.clone(), runs)
+    expected = th.cat([nn.ELU()(hidden[:2]), nn.ReLU()(hidden[2:3]), nn.LeakyReLU()(hidden[3:])])
+    assert th.equal(out, expected)
+
+
+def test_bad_activations_name_the_allowed_ones() -> None:
+    with pytest.raises(ValueError, match=r"unknown activations \['tanh'\]; allowed: relu, leaky_relu, elu"):
+        EnsembleMLP(2, 3, [4], activations=[["tanh"], ["relu"]])
+    with pytest.raises(ValueError, match=r"must hold 3 lists \(one per member\) of 1 names"):
+        EnsembleMLP(3, 3, [4], activations=[["relu"], ["relu"]])
 
 
 def test_draw_activations_is_seeded_and_uses_all_kinds() -> None:

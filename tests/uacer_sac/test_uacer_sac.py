@@ -92,11 +92,11 @@ def test_diversity_on_draws_activations_and_off_is_all_relu() -> None:
     assert len(drawn) == 5 and all(len(row) == 3 for row in drawn)
     assert len({name for row in drawn for name in row}) > 1
     assert len({tuple(row) for row in drawn}) > 1
-    assert diverse.critic_target.q_networks._run_bounds == diverse.critic.q_networks._run_bounds
+    assert diverse.critic_target.q_networks.activations == diverse.critic.q_networks.activations == drawn
     plain = make_model(policy_kwargs=dict(net_arch=[16, 16, 16], n_critics=5, diversity=False))
     assert plain.policy.critic_activations is None
-    runs = plain.critic.q_networks.activation_runs
-    assert all(len(layer) == 1 and isinstance(layer[0], th.nn.ReLU) for layer in runs)
+    assert plain.critic.q_networks.activations is None
+    assert isinstance(plain.critic.q_networks.activation, th.nn.ReLU)
 
 
 def test_diversity_draw_is_reproducible_under_a_seed() -> None:
@@ -248,7 +248,7 @@ def test_bad_input_gets_clear_errors() -> None:
         ValueError, match=r"continuous \(gymnasium.spaces.Box\) action space, got Discrete\(2\)"
     ):
         UACERSAC("MlpPolicy", "CartPole-v1")
-    with pytest.raises(ValueError, match=r"critic_activations must hold 3 lists"):
+    with pytest.raises(ValueError, match=r"critic activations must hold 3 lists \(one per member\)"):
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=3, critic_activations=[["relu"]]))
     with pytest.raises(ValueError, match=r"unknown critic activations \['gelu'\]"):
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, critic_activations=[["relu"], ["gelu"]]))
