@@ -23,7 +23,7 @@ from sb3_uacer.envs import TASKS
 from sb3_uacer.sweep import load_study
 
 MEASURED_K = (2, 5, 10)
-GRADIENT_MS = {False: (14.7, 28.5, 40.9), True: (16.5, 31.5, 60.1)}
+GRADIENT_MS = {False: (15.0, 28.8, 44.6), True: (17.1, 30.5, 53.1)}
 """ms per gradient step by diversity, at K = 2, 5, 10 (throughput.md, 2 threads, minus rollout)."""
 ROLLOUT_MS = 1.5
 """ms per training env step outside the gradient step (PERFORMANCE.md: 1.3-1.7 ms)."""
