@@ -20,27 +20,47 @@ from gymnasium import spaces
 Step = tuple[np.ndarray, float, bool, bool, dict[str, Any]]
 
 
-def check_action(action: Any, shape: tuple[int, ...], who: str, task_name: str) -> tuple[np.ndarray, list]:
-    """``action`` as an array and as a list of Python numbers; a ``ValueError`` naming it if it is bad.
-
-    The checks run on the Python numbers, which measured cheaper than numpy's own per step: the sum
-    rejects non-numbers, and finiteness is tested on the sum (Python floats never emit numpy's
-    overflow warnings) with an exact element-wise re-check only when the sum is not finite, which huge
-    but finite values can also cause.
-    """
-    action = np.asarray(action)
+def _check_shape(action: np.ndarray, shape: tuple[int, ...], who: str, task_name: str) -> None:
     if action.shape != shape:
         raise ValueError(
             f"{task_name}: the {who} action has shape {action.shape}, expected {shape}: got {action!r}"
         )
-    values = action.tolist()
+
+
+def _check_values(action: np.ndarray, who: str, task_name: str) -> None:
     try:
-        finite = math.isfinite(sum(values))
+        finite = math.isfinite(sum(action.tolist()))
     except TypeError:
         raise ValueError(f"{task_name}: the {who} action must be real numbers, got {action!r}") from None
     if not finite and not np.isfinite(action).all():
         raise ValueError(f"{task_name}: the {who} action must be finite (no NaN or inf), got {action!r}")
-    return action, values
+
+
+def check_actions(
+    protagonist_action: Any, adversary_action: Any, shapes: tuple[tuple[int, ...], ...], task_name: str
+) -> tuple[np.ndarray, list]:
+    """The protagonist's action as an array and the adversary's as Python numbers, or a ``ValueError``
+    naming the bad one.
+
+    Both are checked at once, on Python numbers, which measured cheaper than numpy's checks per step:
+    the sum rejects non-numbers, and finiteness is tested on the sum (Python floats never emit numpy's
+    overflow warnings). Only when that fails, which huge but finite values can also cause, is each
+    action checked on its own, exactly, element by element.
+    """
+    protagonist_action = np.asarray(protagonist_action)
+    adversary_action = np.asarray(adversary_action)
+    if protagonist_action.shape != shapes[0] or adversary_action.shape != shapes[1]:
+        _check_shape(protagonist_action, shapes[0], "protagonist", task_name)
+        _check_shape(adversary_action, shapes[1], "adversary", task_name)
+    adversary_values = adversary_action.tolist()
+    try:
+        finite = math.isfinite(sum(protagonist_action.tolist()) + sum(adversary_values))
+    except TypeError:
+        finite = False
+    if not finite:
+        _check_values(protagonist_action, "protagonist", task_name)
+        _check_values(adversary_action, "adversary", task_name)
+    return protagonist_action, adversary_values
 
 
 @dataclass(frozen=True)
@@ -137,8 +157,7 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
             raise ValueError(
                 f"{task_name}: the protagonist action space must be 1-D, got {protagonist_action_space}"
             )
-        self._protagonist_shape = protagonist_action_space.shape
-        self._adversary_shape = self.adversary_action_space.shape
+        self._action_shapes = (protagonist_action_space.shape, self.adversary_action_space.shape)
         self._elapsed_steps = 0
         self._needs_reset = True
 
@@ -147,7 +166,7 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
     ) -> tuple[np.ndarray, dict]:
         """Start an episode with no force applied."""
         super().reset(seed=seed)
-        self._apply_adversary([0.0] * self._adversary_shape[0])
+        self._apply_adversary([0.0] * self._action_shapes[1][0])
         observation, info = self._reset_task(seed, options)
         self._elapsed_steps = 0
         self._needs_reset = False
@@ -161,11 +180,8 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
         """
         if self._needs_reset:
             raise RuntimeError(f"{self.task_name}: call reset() before step() (and after an episode ends)")
-        protagonist_action, _ = check_action(
-            protagonist_action, self._protagonist_shape, "protagonist", self.task_name
-        )
-        _, adversary_values = check_action(
-            adversary_action, self._adversary_shape, "adversary", self.task_name
+        protagonist_action, adversary_values = check_actions(
+            protagonist_action, adversary_action, self._action_shapes, self.task_name
         )
         # Clipped and scaled in Python: for a handful of components this beats three numpy calls, and the
         # force is exactly float(action) * max_force.

@@ -2,6 +2,10 @@
 
 dm_control is driven directly rather than through shimmy: shimmy's dict-of-arrays observation plus
 Gymnasium's ``FlattenObservation`` cost a large share of a raw step (``benchmarks/env_throughput.md``).
+A step makes the calls dm_control's ``Environment.step`` makes (the task's ``before_step``, the
+physics substeps, ``after_step``, reward, observation, termination) without building its
+``TimeStep`` or counting its own time limit: the horizon is the episode limit. That is a few
+microseconds of a ~30 us cheetah step, the share the adversary, the checks and the flattening need.
 The observation is the task's dict concatenated in its own order (shimmy's ``Dict`` space would sort
 the keys), the layout QARL used; it is one ``np.concatenate`` into float32, which measured cheaper
 than dm_control's ``flat_observation`` followed by a cast. Seeding matches shimmy's
@@ -15,14 +19,18 @@ from typing import Any
 
 import numpy as np
 from dm_control import suite
+from dm_control.rl import control
 from gymnasium import spaces
 
 from sb3_uacer.envs.core import Step
 from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages
 
 
-def _flatten(observation: Mapping[str, np.ndarray]) -> np.ndarray:
-    return np.concatenate([value.ravel() for value in observation.values()], dtype=np.float32)
+def _flatten(observation: Mapping[str, np.ndarray], ravel: bool) -> np.ndarray:
+    """The observation's arrays end to end in float32; ``ravel`` only if one of them is not 1-D."""
+    if ravel:
+        return np.concatenate([value.ravel() for value in observation.values()], dtype=np.float32)
+    return np.concatenate(tuple(observation.values()), dtype=np.float32)
 
 
 class DMControlAdversarialEnv(MujocoAdversarialEnv):
@@ -52,7 +60,11 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
         with without_absl_messages("settotalmass"):
             self._dm_env = suite.load(domain, task)
         physics = self._dm_env.physics
-        observation_size = sum(int(np.prod(spec.shape)) for spec in self._dm_env.observation_spec().values())
+        observation_spec = self._dm_env.observation_spec().values()
+        observation_size = sum(int(np.prod(spec.shape)) for spec in observation_spec)
+        self._ravel = any(len(spec.shape) != 1 for spec in observation_spec)
+        self._task = self._dm_env.task
+        self._n_sub_steps = control.compute_n_steps(self._dm_env.control_timestep(), physics.timestep())
         action_spec = self._dm_env.action_spec()
         super().__init__(
             task_name=task_name or f"{domain}-{task}",
@@ -80,19 +92,19 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
     def _reset_task(self, seed: int | None, options: dict[str, Any] | None) -> tuple[np.ndarray, dict]:
         if seed is not None:
             self._dm_env.task.random.seed(seed)
-        return _flatten(self._dm_env.reset().observation), {}
+        return _flatten(self._dm_env.reset().observation, self._ravel), {}
 
     def _step_task(self, protagonist_action: np.ndarray) -> Step:
-        timestep = self._dm_env.step(protagonist_action)
-        ended = timestep.last()
-        terminated = ended and timestep.discount == 0.0
-        return (
-            _flatten(timestep.observation),
-            float(timestep.reward),
-            terminated,
-            ended and not terminated,
-            {},
-        )
+        task, physics = self._task, self._physics
+        task.before_step(protagonist_action, physics)
+        physics.step(self._n_sub_steps)
+        task.after_step(physics)
+        reward = float(task.get_reward(physics))
+        observation = _flatten(task.get_observation(physics), self._ravel)
+        # dm_control's episode end: a discount, 0 for a terminal state (None while the episode runs)
+        discount = task.get_termination(physics)
+        terminated = discount is not None and discount == 0.0
+        return observation, reward, terminated, discount is not None and not terminated, {}
 
     def render(self) -> np.ndarray | None:
         """An RGB frame from ``physics.render`` when ``render_mode == "rgb_array"``."""

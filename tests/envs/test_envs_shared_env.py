@@ -166,6 +166,18 @@ def test_termination_of_the_task_is_kept():
     assert terminated and not truncated
 
 
+def test_dm_control_episodes_end_at_the_horizon_or_where_the_task_says(monkeypatch):
+    """dm_control's own 1000-step limit does not apply; a task's discount 0 ends it as terminal."""
+    env = make_shared_env("CartpoleSwingupSparse", horizon=1001)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(1), np.zeros(2))[2:4] for _ in range(1001)]
+    assert set(flags[:1000]) == {(False, False)} and flags[-1] == (False, True)
+    for discount, expected in ((0.0, (True, False)), (1.0, (False, True))):
+        env.reset(seed=0)
+        monkeypatch.setattr(env._task, "get_termination", lambda physics, discount=discount: discount)
+        assert env.step(np.zeros(1), np.zeros(2))[2:4] == expected
+
+
 def test_spaces_and_attributes_a_trainer_needs():
     env = make_shared_env("CheetahRun")
     assert env.task_name == "CheetahRun" and env.horizon == 500 and env.max_force == 1.0
