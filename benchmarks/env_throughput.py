@@ -151,24 +151,34 @@ def _cell(raw: float, rate: float | None) -> str:
     return "" if rate is None else f"{rate:,.0f} ({(raw / rate - 1) * 100:+.0f}%)"
 
 
-def table(results: dict[str, dict[str, list[float]]]) -> str:
-    """Medians per variant, and the shared env's extra time per step from the medians and the fastest rounds.
+def _fastest_quarter(rates: list[float]) -> float:
+    """The mean rate of the fastest quarter of the rounds."""
+    fastest = sorted(rates, reverse=True)[: max(1, len(rates) // 4)]
+    return statistics.fmean(fastest)
 
-    Other processes only ever slow a round down, so the fastest rounds bound the wrapper's own cost
-    from below when the machine is shared.
+
+def table(results: dict[str, dict[str, list[float]]]) -> str:
+    """Medians per variant; the shared env's extra time per step from the medians and from the fastest rounds.
+
+    Other processes only ever slow a round down, so on a shared machine the fastest rounds are the
+    closer estimate of the wrapper's own cost: the last columns compare the fastest quarter of the
+    rounds (and the single fastest round) of the shared env and of the raw task.
     """
     variants = ("shimmy + flatten", "shared env", "protagonist view", "adversary view")
     lines = [
-        "| task | raw | " + " | ".join(variants) + " | shared env: extra us/step, median (fastest) |",
-        "|---|" + "---|" * (len(variants) + 2),
+        "| task | raw | "
+        + " | ".join(variants)
+        + " | shared env, fastest quarter | shared env: extra us/step, median (fastest) |",
+        "|---|" + "---|" * (len(variants) + 3),
     ]
     for name, rates in results.items():
         medians = {variant: statistics.median(values) for variant, values in rates.items()}
         raw = medians["raw"]
         extra = (1 / medians["shared env"] - 1 / raw) * 1e6
         fastest_extra = (1 / max(rates["shared env"]) - 1 / max(rates["raw"])) * 1e6
+        quarter = _cell(_fastest_quarter(rates["raw"]), _fastest_quarter(rates["shared env"]))
         cells = " | ".join(_cell(raw, medians.get(variant)) for variant in variants)
-        lines.append(f"| {name} | {raw:,.0f} | {cells} | {extra:.1f} ({fastest_extra:.1f}) |")
+        lines.append(f"| {name} | {raw:,.0f} | {cells} | {quarter} | {extra:.1f} ({fastest_extra:.1f}) |")
     return "\n".join(lines)
 
 

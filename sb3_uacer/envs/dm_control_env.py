@@ -40,7 +40,8 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
     :param task: the domain's task, e.g. ``"run"``.
     :param bodies: names of the bodies the adversary pushes (2 action components each, x and z).
     :param max_force: force (N) that an adversary action of +-1 applies per component.
-    :param horizon: control steps per episode before truncation (dm_control's own limit is 1000).
+    :param horizon: control steps per episode before truncation (the only time limit: dm_control's own
+        1000-step limit does not apply).
     :param task_name: name reported in ``task_name`` and in error messages.
     :param render_mode: ``"rgb_array"`` or None.
     :param render_kwargs: passed to ``physics.render`` (``height``, ``width``, ``camera_id``).
