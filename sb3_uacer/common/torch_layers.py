@@ -163,9 +163,12 @@ class EnsembleMLP(nn.Module):
         starts = [i for i in range(len(column)) if i == 0 or column[i] != column[i - 1]]
         return tuple((a, b, column[a]) for a, b in itertools.pairwise([*starts, len(column)]))
 
-    def _plan(self) -> list[tuple[int, list[Runs]]]:
-        """Per member group: its size and its activation runs per layer (cached per thread count)."""
-        n_threads = th.get_num_threads()
+    def _plan(self, device: th.device) -> list[tuple[int, list[Runs]]]:
+        """Per member group: its size and its activation runs per layer (cached per thread count).
+
+        Groups split the members among CPU threads; on an accelerator all members form one group.
+        """
+        n_threads = th.get_num_threads() if device.type == "cpu" else 1
         if n_threads not in self._plans:
             plan, start = [], 0
             for size in member_groups(self.n_members, n_threads):
@@ -221,7 +224,7 @@ class EnsembleMLP(nn.Module):
         params = [*self.weights, *self.biases, self.out_weight, self.out_bias]
         if detach_weights:
             params = [p.detach() for p in params]
-        plan = self._plan()
+        plan = self._plan(x.device)
         # split, not slicing: the backward of a split is one cat, that of each slice a full-size zero tensor
         sizes = [size for size, _ in plan]
         per_group = [params] if len(plan) == 1 else zip(*(p.split(sizes) for p in params), strict=True)

@@ -123,6 +123,14 @@ def test_member_groups_fill_the_threads() -> None:
     assert member_groups(5, 1) == [5]
 
 
+def test_members_are_grouped_for_cpu_threads_only(two_threads: None) -> None:
+    ensemble = EnsembleMLP(5, 3, [4, 4], activations=[row[:2] for row in MIXED])
+    assert [size for size, _ in ensemble._plan(th.device("cpu"))] == [4, 1]
+    assert [size for size, _ in ensemble._plan(th.device("cuda"))] == [5]
+    last_member_runs = ensemble._plan(th.device("cpu"))[1][1]
+    assert last_member_runs == [((0, 1, "elu"),), ((0, 1, "leaky_relu"),)]
+
+
 def test_member_activations_match_the_modules_and_their_gradients() -> None:
     th.manual_seed(2)
     hidden = th.randn(5, 7, 3, dtype=th.float64, requires_grad=True)
