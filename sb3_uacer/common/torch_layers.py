@@ -40,20 +40,24 @@ Runs = tuple[tuple[int, int, str], ...]
 """Runs of consecutive members that share an activation: (start, end, name) along dim 0."""
 
 
+def _activate_runs_in_place(hidden: th.Tensor, runs: Runs) -> th.Tensor:
+    for start, end, name in runs:
+        _IN_PLACE[name](hidden[start:end])
+    return hidden
+
+
 class MemberActivations(th.autograd.Function):
     """Each run of members gets its own activation, in place on one tensor.
 
     Autograd cannot record in-place activations of several slices of one tensor (they share one
     version counter), and activating each slice apart and concatenating costs a copy in the
     forward and another in the backward. This function activates the slices in place and
-    computes the backward from the output, as ``nn.ReLU(inplace=True)``, ``nn.LeakyReLU`` and
-    ``nn.ELU(inplace=True)`` do.
+    computes the backward from the output, as torch's in-place ReLU, LeakyReLU and ELU do.
     """
 
     @staticmethod
     def forward(ctx: Any, hidden: th.Tensor, runs: Runs) -> th.Tensor:
-        for start, end, name in runs:
-            _IN_PLACE[name](hidden[start:end])
+        _activate_runs_in_place(hidden, runs)
         ctx.mark_dirty(hidden)
         ctx.save_for_backward(hidden)
         ctx.runs = runs
@@ -209,9 +213,7 @@ class EnsembleMLP(nn.Module):
         if len(runs) == 1:
             return _IN_PLACE[runs[0][2]](hidden)
         if not th.is_grad_enabled():
-            for start, end, name in runs:
-                _IN_PLACE[name](hidden[start:end])
-            return hidden
+            return _activate_runs_in_place(hidden, runs)
         return MemberActivations.apply(hidden, runs)
 
     def forward(self, x: th.Tensor, detach_weights: bool = False) -> th.Tensor:
