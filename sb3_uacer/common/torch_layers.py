@@ -109,6 +109,8 @@ def member_groups(n_members: int, n_threads: int) -> list[int]:
 class EnsembleMLP(nn.Module):
     """K independent MLPs ``input_dim -> hidden_dims -> 1`` stored as stacked weights.
 
+    No hidden layers (``hidden_dims=[]``, SB3's ``net_arch=[]``) makes K linear models.
+
     Hidden layer ``l`` holds ``weight_l`` of shape ``(K, in, out)`` and ``bias_l`` of shape
     ``(K, 1, out)``; the forward pass is one batched matmul per layer for all members (per
     group of members, see ``member_groups``). Members may use different activations per layer
@@ -117,7 +119,7 @@ class EnsembleMLP(nn.Module):
 
     :param n_members: K, the number of members
     :param input_dim: size of the (shared) input
-    :param hidden_dims: width of each hidden layer
+    :param hidden_dims: width of each hidden layer (may be empty)
     :param activations: per member, one activation name per hidden layer (see ``ACTIVATIONS``);
         ``None`` uses ``activation_fn`` everywhere
     :param activation_fn: the activation when ``activations`` is ``None``
@@ -136,8 +138,6 @@ class EnsembleMLP(nn.Module):
         init_noise: float = 0.1,
     ) -> None:
         super().__init__()
-        if len(hidden_dims) == 0:
-            raise ValueError("an ensemble critic needs at least one hidden layer, got net_arch=[]")
         if activations is not None:
             check_activations(activations, n_members, len(hidden_dims))
         self.n_members = n_members

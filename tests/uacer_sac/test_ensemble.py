@@ -157,6 +157,13 @@ def test_draw_activations_is_seeded_and_uses_all_kinds() -> None:
     assert len(first) == 10 and all(len(row) == 3 for row in first)
 
 
-def test_no_hidden_layer_is_an_error() -> None:
-    with pytest.raises(ValueError, match=r"at least one hidden layer, got net_arch=\[\]"):
-        EnsembleMLP(2, 3, [])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_no_hidden_layer_makes_k_linear_models(threads: int, request: pytest.FixtureRequest) -> None:
+    if threads == 2:
+        request.getfixturevalue("two_threads")
+    th.manual_seed(3)
+    ensemble = EnsembleMLP(5, 4, [], activations=[[]] * 5, diverse_init=True).double()
+    assert len(ensemble.weights) == 0 and ensemble.out_weight.shape == (5, 1, 4)
+    x = th.randn(6, 4, dtype=th.float64)
+    expected = th.stack([x @ ensemble.out_weight[k, 0] + ensemble.out_bias[k] for k in range(5)])
+    th.testing.assert_close(ensemble(x), expected)
