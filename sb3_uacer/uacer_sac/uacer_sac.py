@@ -52,9 +52,10 @@ class UACERSAC(SAC):
         in the target (from the next observation); not learned
     :param uniform_warmup: act uniformly at random before ``learning_starts`` (SB3's behaviour);
         ``False`` acts with the policy from the first step, as the QARL code the paper builds on
-    :param actor_learning_starts: update the actor and the entropy coefficient only once the replay
-        buffer holds this many transitions (QARL's "warmup transitions", 5000); the critics start
-        at ``learning_starts``
+    :param actor_learning_starts: update the actor and the entropy coefficient only once this many
+        environment steps were collected (QARL's "warmup transitions", 5000), counted as
+        ``learning_starts`` counts them (``num_timesteps``: each env of a VecEnv counts); the critics
+        start at ``learning_starts``
     :param policy_kwargs: as in SB3; ``n_critics`` (K, default 5), ``diversity`` (default True) and
         ``net_arch`` (default 3 x 256) set the ensemble
     """
@@ -174,6 +175,8 @@ class UACERSAC(SAC):
         self.policy_kwargs = {**self.policy_kwargs, "critic_activations": self.policy.critic_activations}
         self._train_stats = th.zeros(len(_STATS), device=self.device)
         self._n_stat_steps = 0
+        self._ent_coef_loss_sum = th.zeros((), device=self.device)
+        self._n_ent_coef_steps = 0
 
     @property
     def training_progress(self) -> float:
@@ -190,6 +193,8 @@ class UACERSAC(SAC):
 
         SB3 recomputes the progress inside each ``learn()`` call from that call's budget, so a
         driver that calls ``learn()`` repeatedly for short phases sets the global progress here.
+        The value holds for ``learn(reset_num_timesteps=False)``; a fresh ``learn()`` (which resets
+        the step count) drops it, and it is not saved with the model.
         """
         if progress is not None:
             if not 0.0 <= progress <= 1.0:
@@ -215,7 +220,7 @@ class UACERSAC(SAC):
         self.policy.set_training_mode(True)
         self._update_learning_rates()
         progress = self.training_progress
-        update_actor = self.replay_buffer.size() >= self.actor_learning_starts  # type: ignore[union-attr]
+        update_actor = self.num_timesteps >= self.actor_learning_starts
         for gradient_step in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
@@ -290,6 +295,8 @@ class UACERSAC(SAC):
         self.ent_coef_optimizer.zero_grad()
         ent_coef_loss.backward()
         self.ent_coef_optimizer.step()
+        self._ent_coef_loss_sum += ent_coef_loss.detach()
+        self._n_ent_coef_steps += 1
         return ent_coef
 
     def _sample_action(
@@ -303,6 +310,10 @@ class UACERSAC(SAC):
         The statistics stay on the device between records: one host transfer per log dump,
         none per gradient step.
         """
+        if self._n_ent_coef_steps:  # as SB3's SAC: only when the coefficient is learned (and was)
+            self.logger.record("train/ent_coef_loss", (self._ent_coef_loss_sum / self._n_ent_coef_steps).item())
+            self._ent_coef_loss_sum.zero_()
+            self._n_ent_coef_steps = 0
         if self._n_stat_steps == 0:
             return
         means = (self._train_stats / self._n_stat_steps).tolist()
@@ -324,6 +335,8 @@ class UACERSAC(SAC):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfUACERSAC:
+        if reset_num_timesteps:  # a fresh run follows its own budget, not a driver's last progress
+            self._progress_override = None
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -334,4 +347,4 @@ class UACERSAC(SAC):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_train_stats"]
+        return [*super()._excluded_save_params(), "_train_stats", "_ent_coef_loss_sum", "_progress_override"]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
@@ -306,3 +306,76 @@ def test_load_resolves_an_aggregation_name_override(tmp_path: Path) -> None:
         tmp_path / "model", aggregation="tdu", aggregation_kwargs=dict(beta0=0.9, beta_min=0.1)
     )
     assert loaded.aggregation == make_aggregation("tdu", beta0=0.9, beta_min=0.1)
+
+
+def test_actor_learning_starts_counts_env_steps_as_learning_starts() -> None:
+    model = make_model(env=make_vec_env("Pendulum-v1", n_envs=4, seed=0), actor_learning_starts=200)
+    actor_before = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(160)  # 160 env steps (40 buffer rows of 4): the actor waits
+    assert all(th.equal(a, b) for a, b in zip(actor_before, model.actor.parameters(), strict=True))
+    model.learn(60, reset_num_timesteps=False)  # 220 env steps, only 55 rows: the actor learns
+    assert not all(th.equal(a, b) for a, b in zip(actor_before, model.actor.parameters(), strict=True))
+
+
+def test_ent_coef_loss_is_logged_as_sb3_sac_does(tmp_path: Path) -> None:
+    logged = {}
+    for name, ent_coef in (("learned", "auto"), ("fixed", 0.1)):
+        model = make_model(ent_coef=ent_coef, actor_learning_starts=60)
+        model.set_logger(configure(str(tmp_path / name), ["csv"]))
+        model.learn(100)
+        model.dump_logs()
+        logged[name] = (tmp_path / name / "progress.csv").read_text().splitlines()[0].split(",")
+    assert "train/ent_coef_loss" in logged["learned"] and "train/critic_loss" in logged["fixed"]
+    assert "train/ent_coef_loss" not in logged["fixed"]  # SB3 logs it only when the coefficient is learned
+
+
+def test_ent_coef_loss_is_the_mean_of_the_temperature_losses() -> None:
+    model = make_model(ent_coef="auto_0.5", learning_rate=0.0, learning_starts=32)
+    model.set_logger(configure(None, []))
+    for _ in range(40):
+        model.replay_buffer.add(
+            np.zeros((1, 3)), np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), np.array([False]), [{}]
+        )
+    log_prob, fixed_action = -0.4, th.zeros(32, 1, requires_grad=True)
+    model.actor.action_log_prob = lambda obs: (fixed_action, th.full((obs.shape[0],), log_prob))
+    model.num_timesteps = 40
+    model.train(gradient_steps=3, batch_size=32)
+    model._record_train_stats()
+    expected = -math.log(0.5) * (log_prob + model.target_entropy)  # lr 0: log alpha stays log 0.5
+    assert model.logger.name_to_value["train/ent_coef_loss"] == pytest.approx(expected, rel=1e-5)
+
+
+class _ProgressHalfway(BaseCallback):
+    """Records the model's training progress at the 50th step of a ``learn(100)``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.progress = float("nan")
+
+    def _on_step(self) -> bool:
+        if self.n_calls == 50:
+            self.progress = self.model.training_progress
+        return True
+
+
+def test_saved_model_does_not_keep_the_drivers_progress(tmp_path: Path) -> None:
+    model = make_model(learning_rate=LinearSchedule(1e-3, 1e-4, 1.0))
+    model.set_training_progress(1.0)  # as the adversarial trainer leaves it after its last iteration
+    model.learn(40, reset_num_timesteps=False)
+    model.save(tmp_path / "model")
+    loaded = UACERSAC.load(tmp_path / "model", env=gym.make("Pendulum-v1"))
+    assert loaded._progress_override is None
+    loaded.learn(100, callback=(halfway := _ProgressHalfway()))
+    assert halfway.progress == pytest.approx(0.5, abs=0.02)  # a fresh learn() follows its own budget
+
+
+def test_fresh_learn_drops_the_drivers_progress() -> None:
+    model = make_model()
+    model.set_training_progress(1.0)
+    model.learn(100, callback=(halfway := _ProgressHalfway()))
+    assert halfway.progress == pytest.approx(0.5, abs=0.02)
+    assert model.training_progress == pytest.approx(1.0, abs=0.02)
+    assert model.beta == pytest.approx(0.85 * math.exp(-3 * model.training_progress) + 0.15)
+    model.set_training_progress(0.25)
+    model.learn(40, reset_num_timesteps=False)  # a continuation keeps the driver's value
+    assert model.training_progress == pytest.approx(0.25)
