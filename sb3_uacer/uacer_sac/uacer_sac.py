@@ -311,7 +311,9 @@ class UACERSAC(SAC):
         none per gradient step.
         """
         if self._n_ent_coef_steps:  # as SB3's SAC: only when the coefficient is learned (and was)
-            self.logger.record("train/ent_coef_loss", (self._ent_coef_loss_sum / self._n_ent_coef_steps).item())
+            self.logger.record(
+                "train/ent_coef_loss", (self._ent_coef_loss_sum / self._n_ent_coef_steps).item()
+            )
             self._ent_coef_loss_sum.zero_()
             self._n_ent_coef_steps = 0
         if self._n_stat_steps == 0:
