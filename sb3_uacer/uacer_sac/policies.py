@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.preprocessing import get_action_dim
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, FlattenExtractor
+from stable_baselines3.common.torch_layers import (
+    BaseFeaturesExtractor,
+    CombinedExtractor,
+    FlattenExtractor,
+    NatureCNN,
+    get_actor_critic_arch,
+)
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor
 from torch import nn
@@ -24,7 +31,9 @@ class EnsembleCritic(BaseModel):
     """K soft-Q critics ``Q_k(s, a)`` as one vectorized module (see ``EnsembleMLP``).
 
     Unlike SB3's ``ContinuousCritic``, which returns a tuple of ``(batch, 1)`` tensors, the
-    forward pass returns one ``(K, batch)`` tensor, the input of an ensemble aggregation.
+    forward pass returns one ``(K, batch)`` tensor, the input of an ensemble aggregation. The K
+    members are heads on one features extractor, evaluated once per forward pass (SB3's
+    ``ContinuousCritic`` gives each of its critics the same features too).
 
     :param n_critics: K, at least 2 (the ensemble std needs two members)
     :param activations: per critic, one activation name per hidden layer; ``None``: ``activation_fn``
@@ -70,11 +79,13 @@ class EnsembleCritic(BaseModel):
     def forward(self, obs: PyTorchObs, actions: th.Tensor, detach_weights: bool = False) -> th.Tensor:
         """All K values ``Q_k(obs, actions)``, shape ``(K, batch)``.
 
-        :param detach_weights: no gradient to the critic weights (the actor loss needs only
-            d Q / d actions)
+        :param detach_weights: no gradient to the critic weights, its features extractor's
+            included (the actor loss needs only d Q / d actions)
         """
         # The critic's gradient must not reach a features extractor it shares with the actor.
-        with th.set_grad_enabled(not self.share_features_extractor):
+        with th.set_grad_enabled(
+            th.is_grad_enabled() and not (self.share_features_extractor or detach_weights)
+        ):
             features = self.extract_features(obs, self.features_extractor)
         return self.q_networks(th.cat([features, actions], dim=1), detach_weights=detach_weights)
 
@@ -133,8 +144,14 @@ class UACERPolicy(ActorChoicePolicy):
             )
         if net_arch is None:
             net_arch = list(DEFAULT_NET_ARCH)
-        critic_arch = net_arch["qf"] if isinstance(net_arch, dict) else net_arch
+        _, critic_arch = get_actor_critic_arch(net_arch)
         if diversity and critic_activations is None:
+            if activation_fn is not nn.ReLU:
+                warnings.warn(
+                    f"activation_fn={activation_fn.__name__} applies to the actor only: diverse critics draw "
+                    "their activations from relu, leaky_relu and elu (diversity=False gives them activation_fn)",
+                    stacklevel=2,
+                )
             critic_activations = draw_activations(n_critics, len(critic_arch))
         if critic_activations is not None:
             check_activations(critic_activations, n_critics, len(critic_arch), name="critic activations")
@@ -189,8 +206,28 @@ class UACERPolicy(ActorChoicePolicy):
 MlpPolicy = UACERPolicy
 
 
+class CnnPolicy(UACERPolicy):
+    """``UACERPolicy`` for image observations (SB3's ``NatureCNN``, as SB3's SAC ``CnnPolicy``)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            features_extractor_class=features_extractor_class,
+            **kwargs,
+        )
+
+
 class MultiInputPolicy(UACERPolicy):
-    """``UACERPolicy`` for dict observations (SB3's ``CombinedExtractor``)."""
+    """``UACERPolicy`` for dict observations (SB3's ``CombinedExtractor``: ``NatureCNN`` for image keys)."""
 
     def __init__(
         self,

@@ -17,7 +17,7 @@ from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
-from sb3_uacer.uacer_sac.policies import EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
+from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
 
@@ -62,6 +62,7 @@ class UACERSAC(SAC):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
     policy: UACERPolicy
