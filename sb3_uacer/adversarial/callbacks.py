@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_uacer.common.replay_checkpoint import check_supported
+
 if TYPE_CHECKING:
     from sb3_uacer.adversarial.trainer import AdversarialTrainer
 
@@ -99,6 +101,11 @@ class CheckpointEveryIterations(IterationCallback):
         self.path = path
         self.every = every
         self.save_replay_buffers = save_replay_buffers
+
+    def on_trainer_start(self, trainer: AdversarialTrainer) -> None:
+        if self.save_replay_buffers:  # a buffer the checkpoint cannot store fails now, not after an iteration
+            for model in trainer.models.values():
+                check_supported(model.replay_buffer)
 
     def on_iteration_end(self, trainer: AdversarialTrainer, iteration: int) -> bool:
         if iteration % self.every == 0 or iteration == trainer.n_iterations:

@@ -31,10 +31,15 @@ from tqdm.auto import tqdm
 
 from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
+from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
 LATEST = "LATEST"
 """File in a checkpoint folder naming the newest complete checkpoint."""
+
+CHECKPOINT_FORMAT = 2
+"""Version of the checkpoint layout: 1 pickled the replay buffers (SB3's ``save_replay_buffer``),
+2 stores them as segments (``sb3_uacer.common.replay_checkpoint``); ``load`` reads both."""
 
 EnvSpec = str | Callable[[], AdversarialEnv]
 
@@ -159,6 +164,7 @@ class AdversarialTrainer:
         """Number of completed iterations."""
         self.history: list[dict[str, Any]] = []
         """Per iteration: mean episode return of each phase and wall-clock seconds."""
+        self._replay_checkpointer = ReplayCheckpointer(LATEST)
         self._agent_callbacks = {"protagonist": protagonist_callback, "adversary": adversary_callback}
         self._check_models()
         self._wire_opponents()
@@ -327,7 +333,9 @@ class AdversarialTrainer:
 
         The checkpoint is written to a temporary folder and published by atomically replacing the
         ``LATEST`` pointer, so a kill at any moment leaves the previous checkpoint loadable.
-        Older checkpoints are removed once the new one is published.
+        Older checkpoints are removed once the new one is published. The replay buffers are
+        written incrementally (the transitions added since the previous checkpoint in ``path``, see
+        ``sb3_uacer.common.replay_checkpoint``) into ``path/replay/``, shared by the checkpoints.
         """
         root = Path(path)
         root.mkdir(parents=True, exist_ok=True)
@@ -348,14 +356,16 @@ class AdversarialTrainer:
         for old in root.glob("checkpoint-*"):
             if old != final:
                 shutil.rmtree(old, ignore_errors=True)
+        self._replay_checkpointer.published(final)
         return final
 
     def _write_checkpoint(self, folder: Path, save_replay_buffers: bool) -> None:
         for agent, model in self.models.items():
             model.save(folder / f"{agent}.zip")
             if save_replay_buffers:
-                model.save_replay_buffer(folder / f"{agent}_replay_buffer.pkl")
+                self._replay_checkpointer.write(agent, model.replay_buffer, model.num_timesteps, folder)
         state = {
+            "checkpoint_format": CHECKPOINT_FORMAT,
             "iteration": self.iteration,
             "n_iterations": self.n_iterations,
             "episodes_per_agent": self.episodes_per_agent,
@@ -388,7 +398,8 @@ class AdversarialTrainer:
             ``adversary_env``
         :param kwargs: trainer arguments that are not saved (callbacks, log_folder, progress_bar,
             verbose, log_formats)
-        Checkpoints hold pickles (SB3's format): load only checkpoints you trust.
+        The models' zip files hold pickles (SB3's format), as do the replay buffers of format-1
+        checkpoints: load only checkpoints you trust.
         """
         root = Path(path)
         latest = root / LATEST
@@ -396,6 +407,13 @@ class AdversarialTrainer:
             raise FileNotFoundError(f"no checkpoint in {root}: {latest} does not exist")
         folder = root / latest.read_text().strip()
         state = json.loads((folder / "trainer.json").read_text())
+        version = state.get("checkpoint_format", 1)
+        if version not in (1, CHECKPOINT_FORMAT):
+            raise ValueError(
+                f"{folder} is a checkpoint of format {version!r}; this sb3_uacer reads formats 1 and "
+                f"{CHECKPOINT_FORMAT}: load it with the sb3_uacer version that wrote it"
+            )
+        replay_checkpointer = ReplayCheckpointer(LATEST)
         if env is not None:
             protagonist_env = protagonist_env or ProtagonistView(env)
             adversary_env = adversary_env or AdversaryView(env)
@@ -409,8 +427,10 @@ class AdversarialTrainer:
                     "the checkpoint has an adversary: pass env=<task> or adversary_env=<AdversaryView>"
                 )
             model = _import_class(class_path).load(folder / f"{agent}.zip", env=agent_env, device=device)
-            if state["replay_buffers"]:
+            if state["replay_buffers"] and version == 1:
                 model.load_replay_buffer(folder / f"{agent}_replay_buffer.pkl")
+            elif state["replay_buffers"]:
+                replay_checkpointer.restore(agent, model.replay_buffer, folder)
             models[agent] = model
         method = _import_class(state["method"])()
         method.load_state_dict(state["method_state"])
@@ -428,5 +448,6 @@ class AdversarialTrainer:
         )
         trainer.iteration = state["iteration"]
         trainer.history = state["history"]
+        trainer._replay_checkpointer = replay_checkpointer
         _set_rng_state(state["rng"])
         return trainer

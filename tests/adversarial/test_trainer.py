@@ -239,15 +239,19 @@ def test_checkpoints_are_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     run.learn()
     first = run.save(tmp_path)
 
-    def crash(*args, **kwargs):
-        raise KeyboardInterrupt("killed while writing")
+    write = run._replay_checkpointer.write
 
-    monkeypatch.setattr(run.adversary, "save_replay_buffer", crash)
+    def crash(name, *args, **kwargs):
+        if name == "adversary":  # after the protagonist's segments
+            raise KeyboardInterrupt("killed while writing")
+        return write(name, *args, **kwargs)
+
+    monkeypatch.setattr(run._replay_checkpointer, "write", crash)
     run.iteration = 3
     with pytest.raises(KeyboardInterrupt):
         run.save(tmp_path)
     assert (tmp_path / "LATEST").read_text() == first.name
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["LATEST", first.name])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["LATEST", first.name, "replay"])
     loaded = AdversarialTrainer.load(tmp_path, env=_pendulum)
     assert loaded.iteration == 2
     state = json.loads((first / "trainer.json").read_text())
