@@ -1,8 +1,8 @@
 """``python -m sb3_uacer``: the quick-start job, and the ``train`` / ``worst-case`` / ``report`` / ``sweep`` commands.
 
-With no command (or only options) it trains UACER on QARL on the cheap adversarial Pendulum, runs the
-robustness evaluation and writes the report; see ``python -m sb3_uacer train -h`` for runs from
-``zoo_configs/adversarial/*.yml`` and ``python -m sb3_uacer sweep -h`` for studies of many runs.
+With no command (or only the options below) it trains UACER on QARL on the cheap adversarial Pendulum,
+runs the robustness evaluation and writes the report; ``python -m sb3_uacer COMMAND -h`` describes each
+command.
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import torch as th
 import yaml
@@ -20,6 +22,11 @@ import yaml
 from sb3_uacer import experiment, report, sweep
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import worst_case
+
+Command = Callable[[argparse.Namespace], int]
+"""A command: its parsed arguments to its exit status."""
+Arguments = Callable[[argparse.ArgumentParser], None]
+"""What adds a command's arguments to its parser."""
 
 QUICKSTART_CONFIG = {
     "Pendulum": {
@@ -46,17 +53,25 @@ QUICKSTART_CONFIG = {
 """UACER on QARL on the cheap adversarial Pendulum: small networks, 20 iterations of 1 episode per agent."""
 
 
-def quickstart(argv: list[str] | None = None) -> Path:
-    """Train UACER on QARL on Pendulum, evaluate its robustness, write figures and tables; return the folder."""
-    parser = argparse.ArgumentParser(prog="python -m sb3_uacer", description=__doc__)
-    parser.add_argument("--iterations", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0)
+def _iterations_argument(parser: argparse.ArgumentParser, *aliases: str, **kwargs: Any) -> None:
+    """``-n/--n-iterations``: the one spelling of an iteration count in every command (``aliases``: older ones)."""
+    parser.add_argument("-n", "--n-iterations", *aliases, dest="n_iterations", type=int, **kwargs)
+
+
+def _threads_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for small nets)"
+        "--threads",
+        "--num-threads",
+        dest="threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1, fastest for small networks; the zoo's --num-threads defaults "
+        "to torch's own count)",
     )
-    parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
-    parser.add_argument("--out", type=Path, default=Path("runs/quickstart"), help="the folder for everything")
-    args = parser.parse_args(argv)
+
+
+def quickstart(args: argparse.Namespace) -> Path:
+    """Train UACER on QARL on Pendulum, evaluate its robustness, write figures and tables; return the folder."""
     th.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     config = args.out / "config.yml"
@@ -67,7 +82,7 @@ def quickstart(argv: list[str] | None = None) -> Path:
         print(f"replacing the previous quick-start run in {previous}")
         shutil.rmtree(previous)
     start = time.perf_counter()
-    trainer, _ = experiment.train(config, "Pendulum", args.seed, args.iterations, runs, args.device)
+    trainer, _ = experiment.train(config, "Pendulum", args.seed, args.n_iterations, runs, args.device)
     minutes = (time.perf_counter() - start) / 60
     written = report.main([str(runs), "-o", str(args.out / "report")])
     record = trainer.callbacks[0].record
@@ -82,28 +97,64 @@ def quickstart(argv: list[str] | None = None) -> Path:
     return args.out
 
 
-def train_command(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m sb3_uacer train",
-        description=experiment.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+def _quickstart_command(args: argparse.Namespace) -> int:
+    quickstart(args)
+    return 0
+
+
+def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-conf",
+        "--conf-file",
+        "--config",
+        dest="config",
+        required=True,
+        type=Path,
+        help="the run's config, e.g. zoo_configs/adversarial/rarl_uacer.yml; as the zoo's -conf, one entry "
+        "per env, but the entries are adversarial configs (method, protagonist, adversary, ...)",
     )
     parser.add_argument(
-        "--config", required=True, type=Path, help="e.g. zoo_configs/adversarial/rarl_uacer.yml"
+        "--env",
+        required=True,
+        help=f"the task: one of {', '.join(TASKS)}, its registered id (sb3_uacer/WalkerRun-v0) or its "
+        "dm_control spelling (walker-run)",
     )
-    parser.add_argument("--env", required=True, help=f"task: one of {', '.join(TASKS)}")
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "-n", "--n-iterations", type=int, default=None, help="override the config's n_iterations"
+        "--seed",
+        type=int,
+        default=0,
+        help="the run's seed, which names its folder (default 0; the zoo's default, -1 for a random seed, "
+        "is not accepted)",
     )
-    parser.add_argument("--log-folder", default="logs")
+    _iterations_argument(
+        parser, default=None, help="override the config's n_iterations (the zoo's -n counts timesteps)"
+    )
+    parser.add_argument(
+        "-f",
+        "--log-folder",
+        default="logs",
+        help="runs go to LOG_FOLDER/<task>/<label>/seed_<n>/ (the zoo's go to LOG_FOLDER/<algo>/<env>_<id>/)",
+    )
     parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    _threads_argument(parser)
     parser.add_argument(
-        "-params", "--params", nargs="+", default=[], help="key:value overrides (dotted keys)"
+        "-params",
+        "--params",
+        "--hyperparams",
+        dest="params",
+        nargs="+",
+        default=[],
+        metavar="KEY:VALUE",
+        help="overrides of the config as the zoo's -params (values are Python literals: 1e-3, [64, 64], "
+        "'text'; YAML flow syntax and bare words work too), but keys are the config's, dotted: "
+        "protagonist.learning_rate:1e-3, not learning_rate:1e-3",
     )
     parser.add_argument("--resume", action="store_true", help="continue the run from its checkpoint")
-    args = parser.parse_args(argv)
+
+
+def _train_command(args: argparse.Namespace) -> int:
+    if args.seed < 0:
+        args.parser.error(f"--seed must be >= 0, got {args.seed} (it names the run's folder: seed_<n>)")
     th.set_num_threads(args.threads)
     try:
         trainer, folder = experiment.train(
@@ -117,22 +168,22 @@ def train_command(argv: list[str]) -> None:
             args.resume,
         )
     except experiment.ConfigError as error:
-        parser.exit(2, f"error: {error}\n")
+        args.parser.exit(2, f"error: {error}\n")
     print(f"trained {trainer.iteration} iterations; run folder: {folder}")
+    return 0
 
 
-def worst_case_command(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m sb3_uacer worst-case",
-        description=f"{worst_case.__doc__}\nThe adversary is a fresh agent with the run's adversary settings "
-        "(experiment.worst_case_adversary).",
-    )
+def _add_worst_case_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", type=Path, help="a run folder written by `train` (with config.json)")
-    parser.add_argument("-M", "--iterations", type=int, default=10, help="adversary training iterations (M)")
+    _iterations_argument(
+        parser, "-M", "--iterations", default=10, help="adversary training iterations (M; default 10)"
+    )
     parser.add_argument("--episodes-per-iteration", type=int, default=5)
     parser.add_argument("--eval-episodes", type=int, default=20)
-    parser.add_argument("--threads", type=int, default=1)
-    args = parser.parse_args(argv)
+    _threads_argument(parser)
+
+
+def _worst_case_command(args: argparse.Namespace) -> int:
     th.set_num_threads(args.threads)
     meta = json.loads((args.run_dir / "config.json").read_text())
     config = meta["config"]
@@ -140,7 +191,7 @@ def worst_case_command(argv: list[str]) -> None:
     result, _ = worst_case.worst_case_evaluation(
         protagonist,
         experiment.task_env(meta["task"], config),
-        args.iterations,
+        args.n_iterations,
         args.episodes_per_iteration,
         args.eval_episodes,
         make_adversary=experiment.worst_case_adversary(config, meta["seed"]),
@@ -150,28 +201,72 @@ def worst_case_command(argv: list[str]) -> None:
     print(
         f"worst-case return {result.mean_return:.1f} +/- {result.std_return:.1f}: {args.run_dir / 'worst_case.json'}"
     )
+    return 0
 
 
-def sweep_command(argv: list[str]) -> None:
-    """``sweep``: exits with status 1 when a run failed, so that scripts and schedulers notice."""
-    status = sweep.main(argv)
-    if status:
-        sys.exit(status)
+def _report_command(args: argparse.Namespace) -> int:
+    report.run_command(args)
+    return 0
 
 
-def main(argv: list[str] | None = None) -> Path | None:
-    argv = sys.argv[1:] if argv is None else argv
-    commands = {
-        "train": train_command,
-        "worst-case": worst_case_command,
-        "report": report.main,
-        "sweep": sweep_command,
-    }
-    if argv and argv[0] in commands:
-        commands[argv[0]](argv[1:])
-        return None
-    return quickstart(argv)
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m sb3_uacer``: the quick-start options and one sub-parser per command."""
+    parser = argparse.ArgumentParser(prog="python -m sb3_uacer", description=__doc__)
+    quick = parser.add_argument_group("the quick-start job (no command)")
+    quick.add_argument(
+        "-n", "--n-iterations", "--iterations", dest="n_iterations", type=int, default=20, help="(default 20)"
+    )
+    quick.add_argument("--seed", type=int, default=0)
+    quick.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for small nets)"
+    )
+    quick.add_argument("--device", default="auto", help="cpu, cuda or auto")
+    quick.add_argument("--out", type=Path, default=Path("runs/quickstart"), help="the folder for everything")
+    parser.set_defaults(run=_quickstart_command, parser=parser)
+    commands = parser.add_subparsers(title="commands", metavar="COMMAND", dest="command")
+
+    def command(
+        name: str, summary: str, description: str | None, run: Command, add_arguments: Arguments
+    ) -> None:
+        sub = commands.add_parser(
+            name, help=summary, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
+        add_arguments(sub)
+        sub.set_defaults(run=run, parser=sub)
+
+    command(
+        "train", "one run of a config on a task", experiment.__doc__, _train_command, _add_train_arguments
+    )
+    command(
+        "worst-case",
+        "train a fresh adversary against a run's protagonist and report its return",
+        f"{worst_case.__doc__}\nThe adversary is a fresh agent with the run's adversary settings "
+        "(experiment.worst_case_adversary).",
+        _worst_case_command,
+        _add_worst_case_arguments,
+    )
+    command(
+        "report",
+        "a folder of runs to the paper's figures and tables",
+        report.__doc__,
+        _report_command,
+        report.add_arguments,
+    )
+    command(
+        "sweep",
+        "every run of a study file, in parallel, then the report",
+        sweep.__doc__,
+        sweep.run_command,
+        sweep.add_arguments,
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script ``sb3-uacer``: returns the exit status (0 on success)."""
+    args = build_parser().parse_args(argv)
+    return args.run(args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -19,8 +19,11 @@ Files are read with ``yaml.safe_load``; nothing in a config is evaluated.
 
 from __future__ import annotations
 
+import ast
 import copy
+import inspect
 import json
+import re
 import shlex
 import sys
 from collections.abc import Callable
@@ -38,6 +41,7 @@ from sb3_uacer.envs import (
     TASKS,
     AdversarialEnv,
     AdversaryView,
+    OpponentView,
     ProtagonistView,
     make_shared_env,
 )
@@ -94,8 +98,42 @@ def _check_types(where: str, entry: dict[str, Any], allowed: dict[str, type | tu
             raise ConfigError(f"{where}: {key} must be {name}, got {value!r}")
 
 
+class _ParamLoader(yaml.SafeLoader):
+    """YAML with YAML 1.2's floats (``1e-3`` is a number, not the string YAML 1.1 makes of it)."""
+
+
+_ParamLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)"
+        r"|\.[0-9_]+(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def param_value(key: str, raw: str, source: str = "-params") -> Any:
+    """The value of ``key:raw``: a Python literal as the zoo reads it, else YAML (flow syntax, bare words).
+
+    The zoo evaluates ``raw``; ``ast.literal_eval`` reads the same literals (numbers, strings, lists,
+    dicts, tuples, True / False / None) and evaluates nothing else. YAML then takes what is not a
+    Python literal (``{net_arch: [8]}``, ``rarl``), with ``1e-3`` read as a number.
+    """
+    try:
+        return ast.literal_eval(raw)
+    except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+        pass
+    try:
+        return yaml.load(raw, Loader=_ParamLoader)  # _ParamLoader is a SafeLoader
+    except yaml.YAMLError as error:
+        problem = " ".join(str(error).split())
+        raise ConfigError(
+            f"{source}: {key}: cannot read {raw!r} as a Python literal or as YAML ({problem})"
+        ) from None
+
+
 def set_param(config: dict[str, Any], assignment: str, source: str = "-params") -> None:
-    """Apply ``key:value`` (``key`` may be dotted, ``protagonist.learning_rate``; value read as YAML)."""
+    """Apply ``key:value`` (``key`` may be dotted, ``protagonist.learning_rate``; value: see ``param_value``)."""
     key, sep, raw = assignment.partition(":")
     if not sep or not key:
         raise ConfigError(f"{source}: expected key:value, got {assignment!r}")
@@ -105,11 +143,15 @@ def set_param(config: dict[str, Any], assignment: str, source: str = "-params") 
         target = target.setdefault(parent, {})
         if not isinstance(target, dict):
             raise ConfigError(f"{source}: {parent} in {key!r} is not a mapping")
-    target[leaf] = yaml.safe_load(raw)
+    target[leaf] = param_value(key, raw, source)
 
 
 def task_name(name: str) -> str:
-    """``name`` as a key of ``TASKS``; dm_control-style spellings work too (``walker-run``, ``cartpole-swingup_sparse``)."""
+    """``name`` as a key of ``TASKS``: registered ids (``sb3_uacer/WalkerRun-v0``, also a view's) and
+    dm_control-style spellings (``walker-run``, ``cartpole-swingup_sparse``) work too."""
+    match = re.fullmatch(r"sb3_uacer/(.+?)(?:-Protagonist|-Adversary)?-v\d+", name)
+    if match:
+        name = match.group(1)
     folded = {key.lower(): key for key in TASKS}
     return folded.get(name.replace("-", "").replace("_", "").lower(), name)
 
@@ -131,7 +173,8 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
     if task not in document:
         listed = [key for key in document if key in TASKS]
         raise ConfigError(f"{path}: no entry for task {task!r}; the file has {', '.join(listed)}")
-    entry = copy.deepcopy({**DEFAULTS, **document[task]})  # YAML anchors share objects between agents
+    # one copy per key: YAML anchors share objects between the agents, and one deepcopy keeps them shared
+    entry = {key: copy.deepcopy(value) for key, value in {**DEFAULTS, **document[task]}.items()}
     for assignment in params:
         set_param(entry, assignment)
     where = f"{path} [{task}]"
@@ -208,6 +251,28 @@ def worst_case_adversary(config: dict[str, Any], seed: int) -> Callable[[Adversa
     return make
 
 
+def _make_agent(
+    config: dict[str, Any],
+    algo: type,
+    method: type[AdversarialMethod],
+    agent: AgentName,
+    env: OpponentView,
+    seed: int,
+    device: str,
+) -> Any:
+    """``agent``'s model; a bad setting is a ``ConfigError`` that names its key (``protagonist.learning_rate``)."""
+    policy, settings = agent_policy(algo, method, agent, config[agent])
+    defaults = inspect.signature(algo).parameters
+    for key, value in settings.items():
+        default = defaults[key].default if key in defaults else None
+        if isinstance(value, str) and isinstance(default, int | float) and not isinstance(default, bool):
+            raise ConfigError(f"{config['source']}: {agent}.{key} must be a number, got {value!r}")
+    try:
+        return algo(policy, env, seed=seed, device=device, **settings)
+    except (TypeError, ValueError, AssertionError) as error:  # SB3 checks some settings with assert
+        raise ConfigError(f"{config['source']}: bad {agent} settings: {error}") from None
+
+
 def build_trainer(
     config: dict[str, Any],
     task: str,
@@ -219,19 +284,13 @@ def build_trainer(
     """The two models on their views and the trainer, as ``config`` (from ``load_config``) says."""
     algo = ALGOS[config["algo"]]
     method = METHODS[config["method"]]
-    try:
-        policy, settings = agent_policy(algo, method, "protagonist", config["protagonist"])
-        protagonist = algo(
-            policy, ProtagonistView(task_env(task, config)), seed=seed, device=device, **settings
-        )
-        adversary = None
-        if method.needs_adversary:
-            policy, settings = agent_policy(algo, method, "adversary", config["adversary"])
-            adversary = algo(
-                policy, AdversaryView(task_env(task, config)), seed=seed + 10_000, device=device, **settings
-            )
-    except (TypeError, ValueError) as error:
-        raise ConfigError(f"{config['source']}: bad agent settings: {error}") from None
+    protagonist = _make_agent(
+        config, algo, method, "protagonist", ProtagonistView(task_env(task, config)), seed, device
+    )
+    adversary = None
+    if method.needs_adversary:
+        adversary_env = AdversaryView(task_env(task, config))
+        adversary = _make_agent(config, algo, method, "adversary", adversary_env, seed + 10_000, device)
     return AdversarialTrainer(
         protagonist,
         adversary,

@@ -588,14 +588,10 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def main(argv: list[str] | None = None) -> int:
-    """The ``sweep`` command; returns the exit status: 0, 1 when a run failed, 130 when interrupted."""
-    parser = argparse.ArgumentParser(
-        prog="python -m sb3_uacer sweep",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-conf", "--config", dest="config", required=True, type=Path, help="the study file (YAML, see above)"
     )
-    parser.add_argument("--config", required=True, type=Path, help="the study file (YAML, see above)")
     parser.add_argument("--workers", type=int, default=None, help="runs at a time (overrides the study)")
     parser.add_argument(
         "--threads-per-run", type=int, default=None, help="threads of each run (overrides the study)"
@@ -615,7 +611,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--dry-run", action="store_true", help="print what each run would do (start, resume, skip) and stop"
     )
-    args = parser.parse_args(argv)
+    parser.set_defaults(parser=parser)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """The ``sweep`` command; returns the exit status: 0, 1 when a run failed, 130 when interrupted."""
+    parser = args.parser
     for name in ("workers", "threads_per_run"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -644,3 +645,14 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, previous)
     print_summary(study, result)
     return 1 if result.failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``sweep`` on its own; returns the exit status as ``run_command`` does."""
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_uacer sweep",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_arguments(parser)
+    return run_command(parser.parse_args(argv))

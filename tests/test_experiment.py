@@ -9,6 +9,7 @@ import pytest
 
 from sb3_uacer import experiment
 from sb3_uacer.adversarial import MixedNEActor, PreconditionedSGLD
+from sb3_uacer.common.aggregation import make_aggregation
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import load_robustness_record
 
@@ -88,7 +89,12 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
             ["evaluation.every:2"],
             r"evaluation: unknown key 'every'; allowed: deterministic, every_iterations",
         ),
-        (["protagonist.learnin_rate:0.1"], r"bad agent settings: .*learnin_rate"),
+        (["protagonist.learnin_rate:0.1"], r"bad protagonist settings: .*learnin_rate"),
+        (
+            ["protagonist.learning_rate:fast"],
+            r"\[Pendulum\]: protagonist.learning_rate must be a number, got 'fast'",
+        ),
+        (["adversary.batch_size:'64'"], r"adversary.batch_size must be a number, got '64'"),
         (["nocolon"], r"-params: expected key:value, got 'nocolon'"),
     ],
 )
@@ -142,7 +148,59 @@ def test_every_config_builds_its_trainer_for_every_task(path: Path) -> None:
             assert trainer.protagonist.critic.n_critics == (5 if uacer else 2)
 
 
-def test_dm_control_style_task_names() -> None:
+def test_params_values_are_python_literals_as_in_the_zoo() -> None:
+    params = [
+        "protagonist.learning_rate:1e-3",
+        "adversary.learning_rate:2.5E-4",
+        "protagonist.policy_kwargs:{'net_arch': [8], 'n_critics': 2}",
+        "adversary.policy_kwargs:{net_arch: [8], n_critics: 2}",  # YAML flow syntax, as before
+        "protagonist.aggregation:pessimism-dec",  # a bare word is a string
+        "protagonist.aggregation_kwargs:{}",
+        "protagonist.tau:.01",
+        "label:'mine'",
+        "adversary_first:False",
+    ]
+    config = experiment.load_config("zoo_configs/adversarial/rarl_uacer.yml", "Pendulum", params)
+    assert config["protagonist"]["learning_rate"] == 1e-3 and config["adversary"]["learning_rate"] == 2.5e-4
+    assert config["label"] == "mine" and config["adversary_first"] is False
+    trainer = experiment.build_trainer(config, "Pendulum", device="cpu")
+    assert trainer.protagonist.lr_schedule(1.0) == pytest.approx(1e-3) and trainer.protagonist.tau == 0.01
+    assert trainer.adversary.lr_schedule(1.0) == pytest.approx(2.5e-4)
+    assert trainer.protagonist.critic.n_critics == 2 and trainer.adversary.policy.net_arch == [8]
+    assert trainer.protagonist.aggregation == make_aggregation("pessimism-dec")
+
+
+def test_params_of_one_agent_leave_the_other_alone() -> None:
+    path = "zoo_configs/adversarial/rarl_uacer.yml"  # its agents are one YAML anchor
+    config = experiment.load_config(
+        path, "Pendulum", ["adversary.learning_rate:0.5", "adversary.policy_kwargs.n_critics:4"]
+    )
+    assert (
+        config["adversary"]["learning_rate"] == 0.5 and config["adversary"]["policy_kwargs"]["n_critics"] == 4
+    )
+    assert (
+        config["protagonist"]["learning_rate"] == 1e-3
+        and config["protagonist"]["policy_kwargs"]["n_critics"] == 3
+    )
+
+
+def test_a_params_value_that_cannot_be_read_names_its_key() -> None:
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"-params: protagonist.policy_kwargs: cannot read '\{net_arch: \[8\}' as a Python literal or as YAML",
+    ):
+        experiment.load_config(
+            "zoo_configs/adversarial/rarl.yml", "Pendulum", ["protagonist.policy_kwargs:{net_arch: [8}"]
+        )
+
+
+def test_dm_control_style_task_names_and_registered_ids() -> None:
+    assert experiment.task_name("sb3_uacer/WalkerRun-v0") == "WalkerRun"
+    assert experiment.task_name("sb3_uacer/HopperHop-Protagonist-v0") == "HopperHop"
+    assert (
+        experiment.load_config("zoo_configs/adversarial/rarl.yml", "sb3_uacer/Pendulum-v0")["n_iterations"]
+        == 20
+    )
     assert experiment.task_name("walker-run") == "WalkerRun"
     assert experiment.task_name("cartpole-swingup_sparse") == "CartpoleSwingupSparse"
     assert experiment.task_name("pendulum") == "Pendulum"

@@ -1,6 +1,9 @@
 """The README's main job: UACER on QARL on Pendulum, robustness evaluation, report in one folder."""
 
 import json
+import subprocess
+import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 
 import yaml
@@ -11,8 +14,7 @@ from sb3_uacer.evaluation import load_robustness_record
 
 
 def test_main_job_trains_evaluates_and_reports(tmp_path: Path, capsys) -> None:
-    out = main(["--iterations", "2", "--out", str(tmp_path)])
-    assert out == tmp_path
+    assert main(["--iterations", "2", "--out", str(tmp_path)]) == 0
     assert yaml.safe_load((tmp_path / "config.yml").read_text()) == QUICKSTART_CONFIG
     run = tmp_path / "runs" / "Pendulum" / "qarl_uacer" / "seed_0"
     record = load_robustness_record(run / "robustness.npz")
@@ -23,5 +25,19 @@ def test_main_job_trains_evaluates_and_reports(tmp_path: Path, capsys) -> None:
     for name in ["report.md", "heatmaps_Pendulum.png", "curves_Pendulum.png", "robustness.md"]:
         assert (tmp_path / "report" / name).stat().st_size > 0
     assert f"everything is in {tmp_path}" in capsys.readouterr().out
-    main(["--iterations", "1", "--out", str(tmp_path)])  # a second run replaces the first
+    done = subprocess.run(
+        [*console_script(), "-n", "1", "--out", str(tmp_path)], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-2000:]  # the installed script exits 0 on success
+    assert "replacing the previous quick-start run" in done.stdout  # a second run replaces the first
     assert load_robustness_record(run / "robustness.npz").iterations.tolist() == [1]
+
+
+def console_script() -> list[str]:
+    """The installed ``sb3-uacer`` script, or what it runs (``sys.exit(main())``) where it is not installed."""
+    (entry,) = entry_points(group="console_scripts", name="sb3-uacer")
+    assert entry.value == "sb3_uacer.__main__:main"
+    script = Path(sys.executable).parent / "sb3-uacer"
+    if script.is_file():
+        return [str(script)]
+    return [sys.executable, "-c", "import sys; from sb3_uacer.__main__ import main; sys.exit(main())"]
