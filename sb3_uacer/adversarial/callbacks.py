@@ -18,6 +18,11 @@ class PhaseCallback(BaseCallback):
     """Ends a ``learn()`` call after exactly ``n_episodes`` episodes and pins the training progress
     (``None``: SB3's own progress).
 
+    Per episode it keeps the learner's undiscounted return and the protagonist's discounted return,
+    summed from the shared task reward (``info["task_reward"]``, which both views report), with
+    ``task_gamma`` (``None``: the learner's gamma): in an adversary phase that is the protagonist's
+    return, not the adversary's.
+
     SB3 stores a step's transition only after the callbacks returned, so stopping on the step that
     ends the last episode would drop that transition: this callback first does what SB3 would have
     done after the step (store it, update the episode statistics), then stops. For models without
@@ -25,10 +30,11 @@ class PhaseCallback(BaseCallback):
     which is what SB3's ``train()`` reads for its learning-rate schedules.
     """
 
-    def __init__(self, n_episodes: int, progress: float | None) -> None:
+    def __init__(self, n_episodes: int, progress: float | None, task_gamma: float | None = None) -> None:
         super().__init__()
         self.n_episodes = n_episodes
         self.progress = progress
+        self.task_gamma = task_gamma
         self.episode_returns: list[float] = []
         self.discounted_returns: list[float] = []
         self.completed = False
@@ -49,8 +55,8 @@ class PhaseCallback(BaseCallback):
         dones, infos = self.locals["dones"], self.locals["infos"]
         if self._discounted is None:
             self._discounted, self._discount = np.zeros(len(dones)), np.ones(len(dones))
-        self._discounted += self._discount * self.locals["rewards"]
-        self._discount *= self.model.gamma
+        self._discounted += self._discount * np.array([info["task_reward"] for info in infos])
+        self._discount *= self.model.gamma if self.task_gamma is None else self.task_gamma
         for index, (done, info) in enumerate(zip(dones, infos, strict=True)):
             if done:
                 episode = info.get("episode")

@@ -63,7 +63,8 @@ class AdversarialMethod(ABC):
         episode_returns: list[float],
         discounted_returns: list[float],
     ) -> None:
-        """Called after the phase with the learner's undiscounted and discounted episode returns."""
+        """Called after the phase with the learner's undiscounted episode returns and the protagonist's
+        discounted ones (from the shared task reward, so also in the adversary's phases)."""
 
     def state_dict(self) -> dict[str, Any]:
         """JSON-serialisable state for checkpoints."""

@@ -4,9 +4,13 @@ Each iteration draws ``episodes_per_agent`` temperatures from the teacher's Gamm
 adversary's episodes use them in order, then the protagonist's episodes reuse the same ones. The
 temperature is appended to both agents' observations (``TemperatureEnv``) and is the adversary's
 per-sample entropy coefficient (``UACERSAC(ent_coef="observation")``, or SB3's ``SAC`` with
-``ObservationTemperaturePolicy``). After each protagonist phase
+``ObservationTemperaturePolicy``). After each phase, the adversary's as well as the protagonist's,
 the pairs (temperature, discounted protagonist return) go to the teacher, which moves k towards
-1 every 30 records when the protagonist is good enough (see ``QARLTemperatureTeacher``).
+1 every 30 records when the protagonist is good enough (see ``QARLTemperatureTeacher``). As in the
+reference experiment (``qarl_experiment.py`` of AryamanReddi99/quantal-adversarial-rl, whose teacher
+buffer collects both phases' episodes), that is 10 records per iteration at 5 + 5 episodes, so k
+can move after iterations 3, 6, 9, ... In the adversary's phase the protagonist's return is summed
+from the shared task reward ``r`` (the trainer's ``PhaseCallback``), not from the adversary's ``-r``.
 """
 
 from __future__ import annotations
@@ -104,8 +108,6 @@ class QARL(RARL):
         episode_returns: list[float],
         discounted_returns: list[float],
     ) -> None:
-        if phase.agent != "protagonist":
-            return
         for temperature, discounted_return in zip(self.temperatures, discounted_returns, strict=True):
             update = self.teacher.record(temperature, discounted_return)
             if update is not None:

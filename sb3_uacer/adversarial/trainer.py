@@ -240,7 +240,8 @@ class AdversarialTrainer:
     def _run_phase(self, phase: Phase, iteration: int) -> PhaseCallback:
         """Let ``phase.agent`` learn for ``phase.n_episodes`` episodes from a fresh (seeded) reset.
 
-        The returned callback holds the phase's undiscounted and discounted episode returns.
+        The returned callback holds the learner's undiscounted episode returns and the protagonist's
+        discounted ones (from the task reward, discounted with the protagonist's gamma).
         """
         model = self.models[phase.agent]
         progress = iteration / self.n_iterations
@@ -252,7 +253,7 @@ class AdversarialTrainer:
             env.seed(seed)
         model._last_obs = env.reset()
         model._last_episode_starts = np.ones((env.num_envs,), dtype=bool)
-        phase_callback = PhaseCallback(phase.n_episodes, progress)
+        phase_callback = PhaseCallback(phase.n_episodes, progress, task_gamma=self.protagonist.gamma)
         user_callback = self._agent_callbacks[phase.agent]
         callbacks = self.method.callbacks(self, phase, iteration)
         if isinstance(user_callback, list):

@@ -44,7 +44,7 @@ def test_both_phases_of_an_iteration_use_the_same_temperatures_and_the_teacher_l
     np.testing.assert_array_equal(pro[..., 0], adv[..., 0])  # the adversary's episodes used the same ones
     assert len(np.unique(pro[..., 0])) == 6 and (pro > 0).all()
     teacher = trainer.method.teacher
-    assert teacher.num_records == 6 and teacher.num_update_attempts == 1 and teacher.num_pending == 2
+    assert teacher.num_records == 12 and teacher.num_update_attempts == 3 and teacher.num_pending == 0
     assert teacher.concentration < 50.0  # bound met (-1e9): the update moved k towards k* = 1
 
 
@@ -61,13 +61,63 @@ def test_qarl_resumes_exactly_with_its_teacher(tmp_path: Path) -> None:
     )
     first.learn()
     resumed = AdversarialTrainer.load(tmp_path, env=task)
-    assert isinstance(resumed.method, QARL) and resumed.method.teacher.num_records == 4
+    assert isinstance(resumed.method, QARL) and resumed.method.teacher.num_records == 8
     resumed.learn()
     assert resumed.method.teacher.state_dict() == straight.method.teacher.state_dict()
     for a, b in zip(
         straight.protagonist.policy.parameters(), resumed.protagonist.policy.parameters(), strict=True
     ):
         assert th.equal(a, b)
+
+
+def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """Per row (one episode), sum_t gamma^t r_t."""
+    return (rewards * gamma ** np.arange(rewards.shape[-1])).sum(axis=-1)
+
+
+def test_the_teacher_records_both_phases_and_updates_every_third_iteration_at_5_plus_5() -> None:
+    """As the reference: 10 records per iteration, so 30 records (one update attempt) every 3 iterations."""
+    horizon = 4
+
+    def short_task() -> TemperatureEnv:
+        return TemperatureEnv(make_shared_env("Pendulum", horizon=horizon))
+
+    no_updates = dict(learning_starts=10**6, policy_kwargs=dict(net_arch=[4], n_critics=2))
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView(short_task), seed=0, **no_updates)
+    adversary = UACERSAC("MlpPolicy", AdversaryView(short_task), seed=1, ent_coef="observation", **no_updates)
+    attempts: list[int] = []
+
+    class CountAttempts(IterationCallback):
+        def on_iteration_end(self, trainer, iteration):
+            attempts.append(trainer.method.teacher.num_update_attempts)
+
+    method = QARL(performance_lower_bound=-1e9)
+    trainer = AdversarialTrainer(
+        protagonist,
+        adversary,
+        method=method,
+        n_iterations=7,
+        episodes_per_agent=5,
+        seed=0,
+        callbacks=[CountAttempts()],
+    )
+    trainer.learn()
+    assert attempts == [0, 0, 1, 1, 1, 2, 2]
+
+    # The pending records (iteration 7) against the buffers: the adversary's 5 episodes, then the protagonist's.
+    teacher = method.teacher
+    steps = 5 * horizon
+    adv = trainer.adversary.replay_buffer
+    pro = trainer.protagonist.replay_buffer
+    adversary_rewards = adv.rewards[6 * steps : 7 * steps, 0].reshape(5, horizon)
+    protagonist_rewards = pro.rewards[6 * steps : 7 * steps, 0].reshape(5, horizon)
+    expected_returns = np.concatenate(
+        [discounted(-adversary_rewards, 0.99), discounted(protagonist_rewards, 0.99)]
+    )
+    np.testing.assert_allclose(teacher.state_dict()["returns"], expected_returns, rtol=1e-5)
+    temperatures = pro.observations[6 * steps : 7 * steps : horizon, 0, -1]
+    np.testing.assert_array_equal(adv.observations[6 * steps : 7 * steps : horizon, 0, -1], temperatures)
+    np.testing.assert_allclose(teacher.state_dict()["alphas"], np.tile(temperatures, 2), rtol=1e-6)
 
 
 def test_qarl_needs_temperature_views_and_an_observation_temperature_adversary() -> None:
