@@ -1,18 +1,23 @@
 """CAT: curriculum adversarial training against the MAS action adversary (no learned adversary).
 
-The MAS adversary perturbs each action the protagonist executes: starting from the protagonist's
-action ``a0`` it takes gradient-descent steps on the protagonist's own log-density ``log pi(a | s)``
-(learning rate 3, at most 25 steps, stopping once a step changes the action by less than 1e-3),
-keeping ``a - a0`` in the L2 ball of radius B and ``a`` in the action bounds. It works in the
-normalised action space [-1, 1]^d in which SB3's SAC squashes its actions and stores them. The
-radius follows a curriculum over the iterations: 0 for the first 20%, linear up to the full B
-until 80%, then B.
+The MAS adversary perturbs each action the protagonist executes. It follows the reference MAS
+(``src/mushroom_rl_extensions/algorithms/other/mas.py`` of AryamanReddi99/quantal-adversarial-rl,
+the code the UACER experiments were built on): starting from the protagonist's action ``a0`` it
+takes gradient-descent steps on the protagonist's per-component policy **density** ``p_i(a_i | s)``
+(not its log; learning rate 3), two steps and then up to 25 more while some **component** still
+moves by more than 1e-3 (an infinity-norm test), and projects the total change ``a - a0`` onto
+the L2 ball of radius B **once, at the end**. The budget follows the reference ``mas_experiment.py``
+curriculum: 0 for the first 20% of the iterations, linear up to B* until 80%, then B*, where B* is
+the task's adversary force limit (``new_adv_max_force`` there; here the task's ``max_force``).
+It works in the normalised action space [-1, 1]^d in which SB3's SAC squashes its actions and
+stores them (the dm_control tasks' own action space).
 
 The mechanism is model-agnostic (SB3's ``SAC``, ``UACERSAC``, any SAC-style actor), since SB3
 samples the action before it steps the env: during the protagonist's training phases its env is
 wrapped in ``MASActionEnv``, which executes the perturbed action, and ``StoreExecutedAction``
-writes that action over the sampled one before SB3 stores the transition. Outside those phases the
-env is the plain one again, so evaluation (``predict``) is never perturbed.
+writes that action over the sampled one before SB3 stores the transition (the reference also
+stores the perturbed action). Outside those phases the env is the plain one again, so evaluation
+(``predict``) is never perturbed.
 """
 
 from __future__ import annotations
@@ -34,20 +39,31 @@ from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
 if TYPE_CHECKING:
     from sb3_uacer.adversarial.trainer import AdversarialTrainer
 
-RADIUS_PER_DIMENSION = 0.1
-"""Default B / sqrt(d): an RMS change of 0.1 per normalised action coordinate (see ``CAT``)."""
-
 _EDGE = 1e-6
-"""Distance from +-1 at which the log-density is evaluated: atanh (inverting tanh) diverges at +-1."""
+"""Distance from +-1 at which the density is evaluated: atanh (inverting tanh) diverges at +-1."""
 
 
 class MASAdversary:
     """The MAS perturbation of a SAC-style actor's actions (a squashed Gaussian over [-1, 1]^d).
 
+    Per row (rows are independent): ``a_1 = a_0 - lr grad p(a_0)``, ``a_2 = a_1 - lr grad p(a_1)``,
+    then further steps while ``max_i |a_{j+1, i} - a_{j, i}| > tolerance`` and at most ``max_steps``
+    of them; the result is ``clip(a_0 + proj_B(a_last - a_0), -1, 1)``, ``proj_B`` the projection
+    onto the L2 ball of radius B. ``grad p`` is the gradient of the per-component densities
+    ``p_i(a_i | s)``, each with respect to its own component, as the reference's diagonal Jacobian.
+
+    Deliberate differences from the reference, each because the reference's choice is an accident
+    of its code, not part of MAS:
+
+    - the density is the one the policy samples from, the tanh-squashed Gaussian at the action in
+      [-1, 1]; the reference evaluates the Gaussian of the pre-squash action at the squashed action;
+    - the final action is clipped to the action bounds, which SB3's buffer needs (the reference
+      leaves the clipping to the simulator, which clips the controls itself).
+
     :param policy: the protagonist's SB3 policy (its ``actor`` gives the density; its device is used)
-    :param learning_rate: gradient-descent step size on the action (paper 3)
-    :param max_steps: most gradient steps per action (paper 25)
-    :param tolerance: stop once a step changes the action by less than this L2 norm (paper 1e-3)
+    :param learning_rate: gradient-descent step size on the action (reference 3)
+    :param max_steps: most descent steps after the first two (reference 25)
+    :param tolerance: stop once no component moved by more than this in a step (reference 1e-3)
     """
 
     def __init__(
@@ -61,37 +77,35 @@ class MASAdversary:
     def perturb(
         self, observation: np.ndarray, action: np.ndarray, radius: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The perturbed actions of a batch, and how many gradient steps each took.
+        """The perturbed actions of a batch, and how many descent steps each took (2 to 2 + max_steps).
 
         :param observation: the observations (a batch, as the policy takes them)
         :param action: the protagonist's actions there, normalised to [-1, 1], shape (batch, d)
         :param radius: B, the largest L2 norm of the change
-
-        Rows are independent: a row stops moving after its own first step below ``tolerance``.
         """
         distribution = self._distribution(observation)
         original = th.as_tensor(action, dtype=th.float32, device=self.policy.device)
-        current = original.clone()
+        current = self._step(distribution, original)
         active = th.ones(len(current), dtype=th.bool, device=current.device)
-        steps = th.zeros(len(current), dtype=th.int64, device=current.device)
-        for _ in range(self.max_steps):
-            with th.enable_grad():
-                candidate = current.clone().requires_grad_(True)
-                log_prob = distribution.log_prob(self._inside(candidate))
-                (gradient,) = th.autograd.grad(log_prob.sum(), candidate)
-            change = _project_onto_ball(current - self.learning_rate * gradient - original, radius)
-            stepped = th.where(active[:, None], (original + change).clamp(-1.0, 1.0), current)
-            moved = th.linalg.vector_norm(stepped - current, dim=1)
+        steps = th.ones(len(current), dtype=th.int64, device=current.device)
+        for _ in range(self.max_steps + 1):
+            stepped = th.where(active[:, None], self._step(distribution, current), current)
+            moved = (stepped - current).abs().amax(dim=1)
             steps += active
             current = stepped
-            active &= moved >= self.tolerance
+            active &= moved > self.tolerance
             if not active.any():
                 break
-        return current.cpu().numpy(), steps.cpu().numpy()
+        change = _project_onto_ball(current - original, radius)
+        return (original + change).clamp(-1.0, 1.0).cpu().numpy(), steps.cpu().numpy()
 
-    @staticmethod
-    def _inside(action: th.Tensor) -> th.Tensor:
-        return action.clamp(-1.0 + _EDGE, 1.0 - _EDGE)
+    def _step(self, distribution: Distribution, action: th.Tensor) -> th.Tensor:
+        """One descent step on the per-component densities."""
+        with th.enable_grad():
+            candidate = action.clone().requires_grad_(True)
+            density = component_log_density(distribution, candidate.clamp(-1.0 + _EDGE, 1.0 - _EDGE)).exp()
+            (gradient,) = th.autograd.grad(density.sum(), candidate)
+        return action - self.learning_rate * gradient
 
     def _distribution(self, observation: np.ndarray) -> Distribution:
         """The actor's action distribution at ``observation``, detached from its parameters.
@@ -103,6 +117,17 @@ class MASAdversary:
         with th.no_grad():
             mean, log_std, kwargs = actor.get_action_dist_params(obs)
         return copy.copy(actor.action_dist).proba_distribution(mean, log_std, **kwargs)
+
+
+def component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
+    """``log p_i(a_i | s)`` per component of a tanh-squashed diagonal Gaussian, shape (batch, d).
+
+    ``log N(atanh a_i; mu_i, sigma_i) - log(1 - a_i^2)``: SB3's ``log_prob`` before its sum over the
+    components (with the same 1e-6 inside the log).
+    """
+    gaussian = distribution.distribution  # the torch Normal of the pre-squash action
+    raw = th.atanh(action)
+    return gaussian.log_prob(raw) - th.log(1 - action**2 + 1e-6)
 
 
 def _project_onto_ball(change: th.Tensor, radius: float) -> th.Tensor:
@@ -183,13 +208,13 @@ class CAT(PlainSAC):
     iteration (``radius_at``). Logged per phase: ``cat/radius``, ``cat/mean_change`` (L2, in the
     normalised action space) and ``cat/mean_steps`` (gradient steps per action).
 
-    :param radius: the full radius B in the normalised action space [-1, 1]^d; ``None``: 0.1 sqrt(d).
-        [choice] The paper gives no per-task B. 0.1 per coordinate (RMS) is 5% of the action range,
-        the typical size of the other action adversary's influence in the paper (MixedNE-LD mixes in
-        the adversary's action with weight 0.1); sqrt(d) keeps that per-coordinate size on every task.
+    :param radius: the final budget B*, an L2 radius in the normalised action space [-1, 1]^d;
+        ``None``: the task's adversary force limit (``max_force``: cartpole 0.005, walker, hopper and
+        cheetah 1.0), as the reference ``mas_experiment.py`` takes B* = ``new_adv_max_force``
     :param learning_rate: gradient-descent step size of the MAS adversary (paper 3)
-    :param max_steps: most gradient steps per action (paper 25)
-    :param tolerance: the MAS adversary stops once a step changes the action by less than this (paper 1e-3)
+    :param max_steps: most descent steps per action after the first two (paper and reference 25)
+    :param tolerance: the MAS adversary stops once no component of the action moved by more than
+        this in a step (paper 1e-3)
     :param curriculum: the fractions n / N of the iterations at which the radius leaves 0 and reaches
         B (paper 0.2 and 0.8)
     """
@@ -205,7 +230,9 @@ class CAT(PlainSAC):
         curriculum: tuple[float, float] = (0.2, 0.8),
     ) -> None:
         if radius is not None and not (_is_number(radius) and 0 <= radius < math.inf):
-            raise ValueError(f"radius must be None (0.1 sqrt(d)) or a finite number >= 0, got {radius!r}")
+            raise ValueError(
+                f"radius must be None (the task's max_force) or a finite number >= 0, got {radius!r}"
+            )
         if not (_is_number(learning_rate) and 0 < learning_rate < math.inf):
             raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
@@ -226,7 +253,11 @@ class CAT(PlainSAC):
         self._full_radius: float | None = radius
 
     def radius_at(self, iteration: int, n_iterations: int) -> float:
-        """The radius of iteration ``iteration`` (1-based) of ``n_iterations``."""
+        """The radius of iteration ``iteration`` (1-based) of ``n_iterations``.
+
+        ``B* (n / N - 0.2) / 0.6`` between 20% and 80%: the continuous form of the reference's
+        per-iteration table (zeros, ``linspace(0, B*, 0.6 N)``, then B*).
+        """
         assert self._full_radius is not None, "setup() resolves the default radius"
         start, end = self.curriculum
         fraction = iteration / n_iterations
@@ -244,7 +275,7 @@ class CAT(PlainSAC):
                 f"(SAC, UACERSAC), got {type(model).__name__}"
             )
         if self.radius is None:
-            self._full_radius = RADIUS_PER_DIMENSION * math.sqrt(math.prod(model.action_space.shape))
+            self._full_radius = float(trainer.protagonist_view.shared_env.max_force)
         self._adversary = MASAdversary(model.policy, self.learning_rate, self.max_steps, self.tolerance)
         env = model.get_env()
         if isinstance(env, MASActionEnv):  # left on by a phase that was interrupted

@@ -85,47 +85,94 @@ def test_the_perturbation_never_leaves_the_l2_ball_nor_the_action_bounds(
     change = np.linalg.norm(perturbed - actions, axis=1)
     assert (change <= radius * (1 + 1e-5) + 1e-6).all()
     assert (np.abs(perturbed) <= 1.0).all()
-    assert ((steps >= 1) & (steps <= 25)).all()
-    if radius <= 0.5:  # the ball binds: most actions end on its surface
-        assert np.isclose(change, radius, rtol=1e-4).mean() > 0.5
+    assert ((steps >= 2) & (steps <= 27)).all()
 
 
-def test_the_descent_stops_after_max_steps_or_at_its_first_small_change(policy) -> None:
+def hand_mas(mean, std, action, lr, max_steps, tolerance, radius):
+    """The reference MAS rules for one row, in float64, with the squashed Gaussian's per-component density.
+
+    p_i(a) = N(atanh a; mu_i, s_i) / (1 - a^2 + 1e-6); two steps, then more while some component moves
+    by more than ``tolerance`` (at most ``max_steps``); project the total change onto the L2 ball once.
+    """
+
+    def gradient(a):
+        a = np.clip(a, -1 + 1e-6, 1 - 1e-6)
+        u = np.arctanh(a)
+        density = np.exp(-((u - mean) ** 2) / (2 * std**2)) / (std * np.sqrt(2 * np.pi)) / (1 - a**2 + 1e-6)
+        d_log = -(u - mean) / std**2 / (1 - a**2) + 2 * a / (1 - a**2 + 1e-6)
+        inside = np.abs(np.clip(a, -1, 1)) < 1 - 1e-6
+        return density * d_log * inside
+
+    previous = action - lr * gradient(action)
+    current = previous - lr * gradient(previous)
+    steps, extra = 2, 0
+    while np.abs(current - previous).max() > tolerance and extra < max_steps:
+        previous, current = current, current - lr * gradient(current)
+        steps, extra = steps + 1, extra + 1
+    change = current - action
+    norm = np.linalg.norm(change)
+    if norm > radius:
+        change = change / norm * radius
+    return np.clip(action + change, -1, 1), steps
+
+
+def test_the_perturbation_follows_the_reference_rules_on_a_fixed_batch(policy) -> None:
+    """Descend the density (not its log), stop per component, project once at the end."""
     observations, actions = batch(32)
-    for max_steps in (25, 7):
-        _, steps = MASAdversary(policy, tolerance=0.0, max_steps=max_steps).perturb(
-            observations, actions, 0.5
-        )
-        assert (steps == max_steps).all()
-
-    # a slow descent, so that rows converge after different numbers of steps
-    lr, tolerance = 0.02, 1e-3
-    final, steps = MASAdversary(policy, lr, tolerance=tolerance).perturb(observations, actions, 1.0)
-    trace = [actions] + [
-        MASAdversary(policy, lr, max_steps=j, tolerance=0.0).perturb(observations, actions, 1.0)[0]
-        for j in range(1, 26)
-    ]
-    changes = np.linalg.norm(np.diff(np.stack(trace), axis=0), axis=2)  # (step, row)
-    below = changes < tolerance
-    expected = np.where(below.any(axis=0), below.argmax(axis=0) + 1, 25)
-    np.testing.assert_array_equal(steps, expected)
-    assert len(np.unique(steps)) > 2
-    np.testing.assert_array_equal(final, np.stack(trace)[steps, np.arange(len(steps))])
+    obs, _ = policy.obs_to_tensor(observations)
+    with th.no_grad():
+        mean, log_std, _ = policy.actor.get_action_dist_params(obs)
+    mean, std = mean.double().numpy(), log_std.exp().double().numpy()
+    for lr, max_steps, tolerance, radius in [
+        (0.05, 25, 1e-3, 0.3),
+        (0.05, 4, 1e-4, 10.0),
+        (3.0, 25, 1e-3, 0.2),
+    ]:
+        got, steps = MASAdversary(policy, lr, max_steps, tolerance).perturb(observations, actions, radius)
+        hand = [
+            hand_mas(mean[i], std[i], actions[i].astype(np.float64), lr, max_steps, tolerance, radius)
+            for i in range(32)
+        ]
+        np.testing.assert_allclose(got, np.stack([h[0] for h in hand]), atol=2e-4)
+        np.testing.assert_array_equal(steps, [h[1] for h in hand])
+    assert len(np.unique(steps)) > 1
 
 
-def test_the_perturbation_lowers_the_protagonists_log_density(policy) -> None:
+def test_the_perturbation_lowers_the_protagonists_density(policy) -> None:
     observations, _ = batch(128)
     obs, _ = policy.obs_to_tensor(observations)
     with th.no_grad():
         actions = policy.actor(obs).numpy()  # the protagonist's own samples
     perturbed, _ = MASAdversary(policy).perturb(observations, actions, 0.2)
-    assert (log_density(policy, observations, perturbed) < log_density(policy, observations, actions)).all()
+    lower = log_density(policy, observations, perturbed) < log_density(policy, observations, actions)
+    assert lower.mean() > 0.9
 
 
 def test_the_radius_follows_the_curriculum() -> None:
     hand = [0.0, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.6, 0.6]  # 0.6 (n / 10 - 0.2) / 0.6 between 20% and 80%
     assert [CAT(radius=0.6).radius_at(n, 10) for n in range(1, 11)] == pytest.approx(hand, abs=1e-12)
     assert [CAT(radius=1.0, curriculum=(0.0, 0.5)).radius_at(n, 4) for n in range(1, 5)] == [0.5, 1, 1, 1]
+
+
+@pytest.mark.parametrize(
+    ("task_name", "overrides", "budget"),
+    [
+        ("Pendulum", {}, 0.5),
+        ("CartpoleSwingupSparse", {}, 0.005),
+        ("WalkerRun", {}, 1.0),
+        ("Pendulum", {"max_force": 0.3}, 0.3),
+    ],
+)
+def test_the_default_budget_is_the_tasks_force_limit(task_name: str, overrides: dict, budget: float) -> None:
+    """B* = the task's adversary force limit (reference mas_experiment.py), at n = 0, 0.2N, 0.5N, 0.8N, N."""
+    model = protagonist(env=ProtagonistView(task_name, **overrides))
+    trainer = AdversarialTrainer(model, None, method="cat", n_iterations=10)
+    trainer.method.setup(trainer)
+    hand = [0.0, 0.0, budget / 2, budget, budget]
+    assert [trainer.method.radius_at(n, 10) for n in (0, 2, 5, 8, 10)] == pytest.approx(hand, abs=1e-12)
+    explicit = AdversarialTrainer(model, None, method="cat", method_kwargs=dict(radius=0.25), n_iterations=10)
+    explicit.method.setup(explicit)
+    assert explicit.method.radius_at(10, 10) == 0.25
 
 
 class RecordRadius(BaseCallback):
@@ -155,9 +202,6 @@ def test_each_protagonist_phase_runs_at_its_iterations_radius_and_only_the_phase
     run(CAT(radius=0.3), n_iterations=5, protagonist_callback=record, callbacks=[check])
     assert record.radii == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.3])  # n / N = 0.2, 0.4, ..., 1
     assert check.checked == 5
-    default = AdversarialTrainer(protagonist(), None, method="cat", n_iterations=1)
-    default.method.setup(default)
-    assert default.method.radius_at(1, 1) == pytest.approx(0.1)  # 0.1 sqrt(d), Pendulum's d = 1
 
 
 def buffer_and_parameters(model) -> list[np.ndarray]:
@@ -244,7 +288,7 @@ def test_cat_is_registered_and_bad_arguments_are_reported() -> None:
     with pytest.raises(ValueError, match="method 'cat' trains no adversary: pass adversary=None"):
         AdversarialTrainer(model, protagonist(), method="cat")
     with pytest.raises(
-        ValueError, match=r"radius must be None \(0.1 sqrt\(d\)\) or a finite number >= 0, got -1"
+        ValueError, match=r"radius must be None \(the task's max_force\) or a finite number >= 0, got -1"
     ):
         AdversarialTrainer(model, None, method="cat", method_kwargs=dict(radius=-1))
     bad = [

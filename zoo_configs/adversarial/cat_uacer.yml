@@ -2,10 +2,13 @@
 #
 #   python -m sb3_uacer train --config zoo_configs/adversarial/cat_uacer.yml --env WalkerRun --seed 0
 #
-# CAT (Sheng et al. 2022) with the MAS action adversary: every executed action of the protagonist is
-# moved by gradient descent on its own log-density (lr 3, at most 25 steps, stop below 1e-3) within an
-# L2 ball of radius B (default 0.1 sqrt(dim A) in the normalised action space, [choice]: the paper
-# gives no B); B is 0 for the first 20% of iterations, then linear to B until 80%.
+# CAT (Sheng et al. 2022) with the MAS action adversary, as the reference code the paper was built on
+# (AryamanReddi99/quantal-adversarial-rl: mas.py, mas_experiment.py): every executed action of the
+# protagonist is moved by gradient descent on its own per-component policy density (lr 3, two steps
+# and up to 25 more while some component moves by more than 1e-3), and the total change is projected
+# once onto the L2 ball of radius B; B is 0 for the first 20% of iterations, then linear to B* until
+# 80%, where B* is the task's adversary force limit (the reference's new_adv_max_force: cartpole
+# 0.005, walker, hopper and cheetah 1.0; override with method_kwargs.radius).
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
 # (QARL's shared settings) and QARL's code (NOTES.md section 2): 200 iterations x 5 episodes per
