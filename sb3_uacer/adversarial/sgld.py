@@ -26,7 +26,7 @@ class PreconditionedSGLD(Optimizer):
         V      <- beta * V + (1 - beta) * g * g                  (V starts at 0)
         G       = 1 / (eps + sqrt(V))                             (element-wise preconditioner)
         lr_t    = lr * (1 - lr_decay) ** t
-        sigma_t = noise * (1 - noise_decay) ** t
+        sigma_t = noise * (1 - noise_decay) ** (noise_time_scale * t)
         theta  <- theta - lr_t * G * g + sqrt(2 * lr_t) * sigma_t * sqrt(G) * xi,   xi ~ N(0, I)
 
     With ``centered=True`` the second moment is centred as in centred RMSProp: ``M <- beta * M +
@@ -57,6 +57,8 @@ class PreconditionedSGLD(Optimizer):
     :param noise: initial thermal noise ``sigma_0`` (paper 1e-3), >= 0
     :param noise_decay: per-step decay of the thermal noise (paper 5e-5), in [0, 1)
     :param lr_decay: per-step decay of the learning rate (QARL code 1e-5, paper none), in [0, 1)
+    :param noise_time_scale: the noise decays with ``noise_time_scale * t``: 1 (the paper's
+        ``(1 - 5e-5)^t``) or 0.5 (the QARL code's ``sac_ld.py``, ``(1 - 5e-5)^(t / 2)``), >= 0
     :param centered: use the centred second moment
     :param maximize: ascend the objective instead of descending it
     :param generator: source of the Gaussian noise; ``None`` uses torch's global RNG
@@ -71,6 +73,7 @@ class PreconditionedSGLD(Optimizer):
         noise: float = 1e-3,
         noise_decay: float = 5e-5,
         lr_decay: float = 0.0,
+        noise_time_scale: float = 1.0,
         centered: bool = False,
         maximize: bool = False,
         generator: torch.Generator | None = None,
@@ -83,6 +86,7 @@ class PreconditionedSGLD(Optimizer):
             noise=noise,
             noise_decay=noise_decay,
             lr_decay=lr_decay,
+            noise_time_scale=noise_time_scale,
             centered=centered,
             maximize=maximize,
         )
@@ -127,7 +131,9 @@ class PreconditionedSGLD(Optimizer):
                 precond = second_moment.sqrt().add_(eps).reciprocal_()
 
                 lr_t = group["lr"] * (1.0 - group["lr_decay"]) ** t
-                sigma_t = group["noise"] * (1.0 - group["noise_decay"]) ** t
+                sigma_t = group["noise"] * (1.0 - group["noise_decay"]) ** (
+                    group.get("noise_time_scale", 1.0) * t
+                )
                 param.addcmul_(precond, grad, value=-lr_t)
                 if sigma_t > 0.0:
                     xi = self._standard_normal(param)
@@ -179,6 +185,8 @@ def _check_hyperparameters(group: dict[str, Any]) -> None:
         raise ValueError(f"Invalid eps={group['eps']}: must be > 0")
     if not group["noise"] >= 0.0:
         raise ValueError(f"Invalid thermal noise noise={group['noise']}: must be >= 0")
+    if not group["noise_time_scale"] >= 0.0:
+        raise ValueError(f"Invalid noise_time_scale={group['noise_time_scale']}: must be >= 0")
     for name in ("noise_decay", "lr_decay"):
         if not 0.0 <= group[name] < 1.0:
             raise ValueError(f"Invalid {name}={group[name]}: must be in [0, 1)")

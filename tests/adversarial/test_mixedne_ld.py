@@ -1,12 +1,18 @@
 """SAC MixedNE-LD: the mixed action, the adversary's reversed gradient, SGLD actors, delta = 0 outside training."""
 
+import copy
+import math
+
 import numpy as np
+import pandas as pd
 import pytest
 import torch as th
 from stable_baselines3 import SAC
+from torch.distributions import Normal
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import MixedNEActor, MixedNELD, PreconditionedSGLD
+from sb3_uacer.adversarial.mixedne_ld import SGLD_KWARGS
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import ProtagonistView, make_shared_env
 
@@ -43,44 +49,138 @@ def test_the_executed_action_mixes_the_two_actors_only_while_the_adversary_is_on
     assert actions.shape == (6, 1) and log_prob.shape == (6,)
 
 
-def test_one_loss_gives_the_adversary_the_gradient_of_minimising_q() -> None:
-    """SAC's actor loss through the mixed action equals separate losses: theta maximises Q, omega minimises it."""
-    actor = agent().actor
-    actor.adversary_active = True
-    obs = th.randn(16, 3)
-    weights = th.tensor([[1.5]])
+def q_toy(obs: th.Tensor, action: th.Tensor) -> th.Tensor:
+    """Any differentiable critic of shape (batch,)."""
+    return (1.5 * action[:, 0]) ** 2 + obs.sum(dim=1)
 
-    def q_value(action: th.Tensor) -> th.Tensor:
-        return (action @ weights).squeeze(1) ** 2  # any differentiable critic
+
+def sample(actor, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """By hand: a = tanh(u), u ~ N(mu, sigma) reparametrised; log pi = log N(u) - sum log(1 - a^2 + 1e-6)."""
+    mean, log_std, _ = actor.get_action_dist_params(obs)
+    gaussian = Normal(mean, log_std.exp())
+    u = gaussian.rsample()
+    a = th.tanh(u)
+    return a, gaussian.log_prob(u).sum(dim=1) - th.log(1 - a**2 + 1e-6).sum(dim=1)
+
+
+def grads(module: th.nn.Module) -> list[th.Tensor | None]:
+    return [None if p.grad is None else p.grad.clone() for p in module.parameters()]
+
+
+def protagonist_parameters(actor: MixedNEActor) -> list[th.nn.Parameter]:
+    return [
+        p
+        for name, p in actor.named_parameters()
+        if not name.startswith("adversary") and "log_adv" not in name
+    ]
+
+
+def test_the_two_actor_losses_and_gradients_equal_hand_computations_on_a_fixed_batch() -> None:
+    """theta: alpha log pi_theta - Q(s, a_mix), omega held; omega: alpha_w log pi_omega + Q(s, a_mix), theta held."""
+    actor = agent().actor
+    actor.adversary_active, actor.adversary_bound = True, 0.5
+    obs = th.randn(16, 3, generator=th.Generator().manual_seed(0))
 
     th.manual_seed(3)
     action, log_prob = actor.action_log_prob(obs)
-    (0.2 * log_prob - q_value(action)).mean().backward()
-    reversed_grads = [p.grad.clone() for p in actor.adversary.parameters()]
-    protagonist_grads = [p.grad.clone() for p in actor.mu.parameters()]
-
+    (0.2 * log_prob - q_toy(obs, action)).mean().backward()
+    got = grads(actor)
     actor.zero_grad()
     th.manual_seed(3)
-    mean, log_std, _ = actor.get_action_dist_params(obs)
-    own, own_log_prob = actor.action_dist.log_prob_from_params(mean, log_std)
-    other = actor.adversary(obs)
-    (0.2 * own_log_prob - q_value(0.9 * own + 0.1 * other.detach())).mean().backward()  # protagonist
-    q_value(0.9 * own.detach() + 0.1 * other).mean().backward()  # adversary: descend Q
-    for got, expected in zip(reversed_grads, [p.grad for p in actor.adversary.parameters()], strict=True):
-        th.testing.assert_close(got, expected)
-    for got, expected in zip(protagonist_grads, [p.grad for p in actor.mu.parameters()], strict=True):
-        th.testing.assert_close(got, expected)
+    a_theta, log_pi_theta = sample(actor, obs)
+    a_omega, _ = sample(actor.adversary, obs)
+    th.testing.assert_close(action, 0.9 * a_theta + 0.1 * 0.5 * a_omega)
+    th.testing.assert_close(log_prob, log_pi_theta)
+    (0.2 * log_pi_theta - q_toy(obs, 0.9 * a_theta + 0.05 * a_omega.detach())).mean().backward()
+    for mine, hand in zip(got, grads(actor), strict=True):
+        assert (mine is None) == (hand is None)
+        if hand is not None:
+            th.testing.assert_close(mine, hand)
+    assert all(p.grad is None for p in actor.adversary.parameters())
+
+    actor.zero_grad()
+    th.manual_seed(4)
+    loss, _ = actor.adversary_loss(obs, q_toy)
+    loss.backward()
+    got = grads(actor)
+    actor.zero_grad()
+    th.manual_seed(4)
+    a_theta, _ = sample(actor, obs)  # a fresh sample of both actors
+    a_omega, log_pi_omega = sample(actor.adversary, obs)
+    hand_loss = (0.005 * log_pi_omega + q_toy(obs, 0.9 * a_theta.detach() + 0.05 * a_omega)).mean()
+    hand_loss.backward()
+    th.testing.assert_close(loss, hand_loss)
+    for mine, hand in zip(got, grads(actor), strict=True):
+        assert (mine is None) == (hand is None)
+        if hand is not None:
+            th.testing.assert_close(mine, hand)
+    assert all(p.grad is None for p in protagonist_parameters(actor))
+
+
+def rmsprop_first_step(param: th.Tensor, grad: th.Tensor, lr: float) -> th.Tensor:
+    """SGLD's first step without noise: V = (1 - 0.999) g^2, theta - lr g / (sqrt(V) + 1e-8)."""
+    return param - lr * grad / ((0.001 * grad**2).sqrt() + 1e-8)
 
 
 @pytest.mark.parametrize("algo", [SAC, UACERSAC])
-def test_both_actors_learn_with_sgld_and_evaluation_sees_the_protagonist_alone(algo: type) -> None:
+def test_one_actor_step_updates_the_protagonist_then_the_adversary_on_fresh_samples_then_its_temperature(
+    algo: type,
+) -> None:
+    policy = ActorChoicePolicy if algo is SAC else "MlpPolicy"
+    kwargs = dict(POLICY, actor_optimizer_kwargs=dict(SGLD_KWARGS, noise=0.0))
+    model = algo(
+        policy, ProtagonistView(task), seed=0, learning_starts=20, batch_size=16, policy_kwargs=kwargs
+    )
+    trainer = AdversarialTrainer(model, None, method="mixedne-ld", n_iterations=1)
+    trainer.method.setup(trainer)
+    actor = model.actor
+    assert actor.adversary_bound == 0.5  # the Pendulum task's force limit
+    actor.adversary_active = True
+    lr = actor.optimizer.param_groups[0]["lr"]
+    obs = th.randn(16, 3, generator=th.Generator().manual_seed(1))
+    before = copy.deepcopy(actor)
+
+    th.manual_seed(5)
+    action, log_prob = actor.action_log_prob(obs)  # SAC's actor-loss batch
+    actor.optimizer.zero_grad()
+    (0.2 * log_prob - actor.q_function(obs, action)).mean().backward()
+    th.manual_seed(6)
+    actor.optimizer.step()
+
+    hand = copy.deepcopy(before)
+    hand.q_function = actor.q_function
+    th.manual_seed(5)
+    a_theta, log_pi_theta = sample(hand, obs)
+    a_omega, _ = sample(hand.adversary, obs)
+    (0.2 * log_pi_theta - actor.q_function(obs, 0.9 * a_theta + 0.05 * a_omega.detach())).mean().backward()
+    with th.no_grad():
+        for p, q in zip(protagonist_parameters(hand), protagonist_parameters(actor), strict=True):
+            p.copy_(rmsprop_first_step(p, p.grad, lr))
+            th.testing.assert_close(q, p)
+    hand.zero_grad()
+    th.manual_seed(6)
+    a_theta, _ = sample(hand, obs)  # after the protagonist's update
+    a_omega, log_pi_omega = sample(hand.adversary, obs)
+    (0.005 * log_pi_omega + actor.q_function(obs, 0.9 * a_theta.detach() + 0.05 * a_omega)).mean().backward()
+    with th.no_grad():
+        for p, q in zip(hand.adversary.parameters(), actor.adversary.parameters(), strict=True):
+            th.testing.assert_close(q, rmsprop_first_step(p, p.grad, lr))
+    # Adam's first step on -(log alpha_w (log pi_omega + target)) moves log alpha_w by lr * sign of its gradient
+    gradient = -(log_pi_omega.detach().mean() - 1.0)
+    expected = math.log(0.005) - 3e-4 * float(th.sign(gradient))
+    assert actor.log_adversary_ent_coef.item() == pytest.approx(expected, abs=1e-7)
+    assert actor.batch_observations is None and all(p.grad is None for p in actor.adversary.parameters())
+
+
+@pytest.mark.parametrize("algo", [SAC, UACERSAC])
+def test_both_actors_learn_with_sgld_and_evaluation_sees_the_protagonist_alone(algo: type, tmp_path) -> None:
     model = agent(algo)
-    assert isinstance(model.actor.optimizer, PreconditionedSGLD)
+    assert isinstance(model.actor.optimizer.inner, PreconditionedSGLD)
     assert isinstance(model.critic.optimizer, th.optim.Adam)
     assert model.actor.optimizer.defaults["noise"] == 1e-3 and model.actor.optimizer.defaults["beta"] == 0.999
     before = [p.clone() for p in model.actor.adversary.parameters()]
     trainer = AdversarialTrainer(
-        model, None, method="mixedne-ld", n_iterations=2, episodes_per_agent=2, seed=0
+        model, None, method="mixedne-ld", n_iterations=2, episodes_per_agent=2, seed=0, log_folder=tmp_path
     )
 
     active = []
@@ -96,11 +196,13 @@ def test_both_actors_learn_with_sgld_and_evaluation_sees_the_protagonist_alone(a
     assert any(not th.equal(a, b) for a, b in zip(before, model.actor.adversary.parameters(), strict=True))
     step = model.actor.optimizer.state[next(model.actor.adversary.parameters())]["step"]
     assert step == model._n_updates
+    logged = pd.read_csv(tmp_path / "protagonist" / "progress.csv")["train/adversary_ent_coef"]
+    assert logged.iloc[-1] == pytest.approx(model.actor.adversary_ent_coef) and logged.iloc[-1] != 0.005
     obs = np.zeros(3, np.float32)
     action, _ = model.predict(obs, deterministic=True)
     with th.no_grad():
         expected = model.actor.mu(model.actor.latent_pi(th.zeros(1, 3))).tanh().numpy()[0] * 2.0
-    np.testing.assert_allclose(action, expected, rtol=1e-5)
+    np.testing.assert_allclose(action, expected, rtol=1e-5, atol=1e-6)
 
 
 def test_mixedne_ld_sets_delta_and_rejects_plain_agents() -> None:

@@ -59,7 +59,9 @@ def test_two_steps_match_formula_with_same_noise_draws() -> None:
     assert opt.state[theta]["step"] == 2
 
 
-def test_noise_and_lr_decay_geometrically() -> None:
+@pytest.mark.parametrize("time_scale", [1.0, 0.5])
+def test_noise_and_lr_decay_geometrically(time_scale: float) -> None:
+    """``noise_time_scale=0.5`` is the QARL code's (1 - decay)^(t / 2); 1 the paper's (1 - decay)^t."""
     # beta = 0 and a constant gradient make G = 1 / (eps + |g|) constant, so each increment is
     # -lr_t * G * g + sqrt(2 lr_t) * sigma_t * sqrt(G) * xi_t with known G, and sigma_t can be read back.
     lr, eps, noise, noise_decay, lr_decay = 0.04, 0.5, 1.0, 0.5, 0.25
@@ -68,7 +70,7 @@ def test_noise_and_lr_decay_geometrically() -> None:
     theta = _param(torch.zeros(1000))
     opt = PreconditionedSGLD(
         [theta], lr=lr, beta=0.0, eps=eps, noise=noise, noise_decay=noise_decay, lr_decay=lr_decay,
-        generator=torch.Generator().manual_seed(7),
+        noise_time_scale=time_scale, generator=torch.Generator().manual_seed(7),
     )  # fmt: skip
     reference = torch.Generator().manual_seed(7)
     for t in range(5):
@@ -78,7 +80,9 @@ def test_noise_and_lr_decay_geometrically() -> None:
         xi = torch.randn(1000, generator=reference, dtype=torch.float64)
         lr_t = lr * (1 - lr_decay) ** t
         sigma_hat = (theta.detach() - before + lr_t * G * g) / (math.sqrt(2 * lr_t * G) * xi)
-        torch.testing.assert_close(sigma_hat, torch.full_like(sigma_hat, noise * 0.5**t), rtol=1e-8, atol=0)
+        torch.testing.assert_close(
+            sigma_hat, torch.full_like(sigma_hat, noise * 0.5 ** (time_scale * t)), rtol=1e-8, atol=0
+        )
 
 
 @pytest.mark.parametrize("centered", [False, True])
@@ -188,6 +192,7 @@ def test_maximize_equals_minimising_the_negated_gradient() -> None:
         ({"noise": -1e-3}, r"noise=-0.001: must be >= 0"),
         ({"noise_decay": 1.0}, r"noise_decay=1.0: must be in \[0, 1\)"),
         ({"lr_decay": -0.1}, r"lr_decay=-0.1: must be in \[0, 1\)"),
+        ({"noise_time_scale": -1.0}, r"noise_time_scale=-1.0: must be >= 0"),
     ],
 )
 def test_bad_hyperparameters_are_named_with_their_range(kwargs: dict, message: str) -> None:

@@ -6,6 +6,11 @@
 # the critics; executed action (1 - delta) a_protagonist + delta a_adversary, delta 0.1 (0 at evaluation);
 # both actors trained with preconditioned SGLD (RMSProp 0.999, eps 1e-8, thermal noise
 # 1e-3 (1 - 5e-5)^t; the method adds the actor class and optimiser to the agent's policy), critics with Adam.
+# The adversary actor follows the reference code the paper was built on (AryamanReddi99/
+# quantal-adversarial-rl, sac_ld.py): its actions bounded by the task's adversary force limit, its own
+# learned entropy temperature (initial 0.005, own Adam), loss alpha_adv log pi_adv + Q, updated after the
+# protagonist on fresh action samples. The paper's noise decay (1 - 5e-5)^t is kept; the reference's
+# (1 - 5e-5)^(t / 2) is protagonist.policy_kwargs.actor_optimizer_kwargs.noise_time_scale: 0.5.
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
 # (QARL's shared settings) and QARL's code (NOTES.md section 2): 200 iterations x 5 episodes per
