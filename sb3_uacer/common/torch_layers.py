@@ -15,10 +15,25 @@ from torch.nn import functional as F
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "leaky_relu": nn.LeakyReLU, "elu": nn.ELU}
 """The activations the paper draws from for a diverse ensemble."""
 
+
+def _elu_(hidden: th.Tensor) -> th.Tensor:
+    """ELU (alpha 1) in place, as ``max(x, 0) + (exp(min(x, 0)) - 1)`` on the CPU.
+
+    ``F.elu_`` computes ``expm1``, which torch's CPU kernels do not vectorize: ~5x the cost of
+    ``exp`` on AVX-512, the largest elementwise cost of a diverse ensemble. ``exp(x) - 1`` differs
+    from ``expm1(x)`` by at most one rounding of 1 (6e-8 in fp32). The exponential is taken in
+    (at least) fp32 also for a bf16 input, so the result is rounded to bf16 once.
+    """
+    if not hidden.is_cpu:
+        return F.elu_(hidden)
+    negative = th.clamp_max(hidden, 0.0).to(th.promote_types(hidden.dtype, th.float32)).exp_().sub_(1.0)
+    return hidden.clamp_min_(0.0).add_(negative)
+
+
 _IN_PLACE: dict[str, Callable[[th.Tensor], th.Tensor]] = {
     "relu": th.relu_,
     "leaky_relu": F.leaky_relu_,
-    "elu": F.elu_,
+    "elu": _elu_,
 }
 """Each of ``ACTIVATIONS`` (default slopes) applied in place."""
 
@@ -125,6 +140,9 @@ class EnsembleMLP(nn.Module):
     :param activation_fn: the activation when ``activations`` is ``None``
     :param diverse_init: give each member its own Gaussian initialisation (see ``reset_parameters``)
     :param init_noise: spread of the per-member initialisation scale when ``diverse_init``
+    :param compute_dtype: the dtype of the hidden layers' matmuls and activations (e.g. bf16); the
+        weights stay in their own dtype and are cast once per forward pass, the output layer
+        computes in the weights' dtype. ``None``: the weights' dtype
     """
 
     def __init__(
@@ -136,6 +154,7 @@ class EnsembleMLP(nn.Module):
         activation_fn: type[nn.Module] = nn.ReLU,
         diverse_init: bool = False,
         init_noise: float = 0.1,
+        compute_dtype: th.dtype | None = None,
     ) -> None:
         super().__init__()
         if activations is not None:
@@ -143,6 +162,7 @@ class EnsembleMLP(nn.Module):
         self.n_members = n_members
         self.diverse_init = diverse_init
         self.init_noise = init_noise
+        self.compute_dtype = compute_dtype
         self.activations = None if activations is None else [list(row) for row in activations]
         dims = [input_dim, *hidden_dims]
         self.weights = nn.ParameterList(
@@ -210,8 +230,6 @@ class EnsembleMLP(nn.Module):
         """Activate a matmul output in place (no backward needs it, only the activation's output)."""
         if self.activations is None:
             return self.activation(hidden)
-        if len(runs) == 1:
-            return _IN_PLACE[runs[0][2]](hidden)
         if not th.is_grad_enabled():
             return _activate_runs_in_place(hidden, runs)
         return MemberActivations.apply(hidden, runs)
@@ -226,16 +244,49 @@ class EnsembleMLP(nn.Module):
         params = [*self.weights, *self.biases, self.out_weight, self.out_bias]
         if detach_weights:
             params = [p.detach() for p in params]
+        n_hidden = len(self.weights)
+        dtype = self.compute_dtype
+        if dtype is not None and dtype != self.out_weight.dtype:
+            # each hidden weight cast once for all members; the output layer stays in full precision
+            params = [p.to(dtype) for p in params[: 2 * n_hidden]] + params[2 * n_hidden :]
+            x = x.to(dtype)
         plan = self._plan(x.device)
         # split, not slicing: the backward of a split is one cat, that of each slice a full-size zero tensor
         sizes = [size for size, _ in plan]
         per_group = [params] if len(plan) == 1 else zip(*(p.split(sizes) for p in params), strict=True)
-        n_hidden = len(self.weights)
         outputs = []
         for (size, runs), group in zip(plan, per_group, strict=True):
             weights, biases = group[:n_hidden], group[n_hidden : 2 * n_hidden]
             hidden = x.expand(size, *x.shape)
             for layer in range(n_hidden):
                 hidden = self._activate(th.baddbmm(biases[layer], hidden, weights[layer]), runs[layer])
-            outputs.append((hidden * group[-2]).sum(dim=-1) + group[-1])
+            outputs.append((hidden.to(group[-2].dtype) * group[-2]).sum(dim=-1) + group[-1])
         return outputs[0] if len(outputs) == 1 else th.cat(outputs)
+
+
+class MixedPrecisionSequential(nn.Sequential):
+    """An ``nn.Sequential`` MLP whose ``nn.Linear`` layers compute in ``compute_dtype`` while training.
+
+    The weights stay in their own dtype (the optimiser's master copy) and are cast once per
+    forward pass; the output is returned in the weights' dtype. In eval mode (rollouts,
+    ``predict``: batches of one) it computes in the weights' dtype, since casting the weights
+    would cost more than the matmuls save. Same modules and parameter names as the
+    ``nn.Sequential`` it is built from, so saved weights load into either.
+    """
+
+    def __init__(self, *modules: nn.Module, compute_dtype: th.dtype | None = None) -> None:
+        super().__init__(*modules)
+        self.compute_dtype = compute_dtype
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        dtype = self.compute_dtype
+        if not self.training or dtype is None or dtype == x.dtype:
+            return super().forward(x)
+        out_dtype, x = x.dtype, x.to(dtype)
+        for module in self:
+            if isinstance(module, nn.Linear):
+                bias = None if module.bias is None else module.bias.to(dtype)
+                x = F.linear(x, module.weight.to(dtype), bias)
+            else:
+                x = module(x)
+        return x.to(out_dtype)

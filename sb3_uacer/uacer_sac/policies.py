@@ -21,7 +21,12 @@ from stable_baselines3.sac.policies import Actor
 from torch import nn
 
 from sb3_uacer.common.policies import ActorChoicePolicy
-from sb3_uacer.common.torch_layers import EnsembleMLP, check_activations, draw_activations
+from sb3_uacer.common.torch_layers import (
+    EnsembleMLP,
+    MixedPrecisionSequential,
+    check_activations,
+    draw_activations,
+)
 
 DEFAULT_NET_ARCH = [256, 256, 256]
 """The paper's actor and critic architecture: 3 hidden layers of 256 units."""
@@ -191,6 +196,22 @@ class UACERPolicy(ActorChoicePolicy):
             activations=self.critic_activations, diverse_init=self.diversity, init_noise=self.init_noise
         )
         return EnsembleCritic(**critic_kwargs).to(self.device)
+
+    def set_compute_dtype(self, dtype: th.dtype | None) -> None:
+        """Compute the hidden layers of the critics and of every actor in ``dtype`` (mixed precision).
+
+        The weights, their gradients and the optimiser states stay in the weights' dtype; the
+        critics' outputs, the actors' mean and log-std layers and all that follows do too.
+        ``None``: everything in the weights' dtype.
+        """
+        for critic in (self.critic, self.critic_target):
+            critic.q_networks.compute_dtype = dtype
+        for module in list(self.actor.modules()):  # MixedNE-LD's actor holds a second one
+            if not isinstance(module, Actor):
+                continue
+            if not isinstance(module.latent_pi, MixedPrecisionSequential):
+                module.latent_pi = MixedPrecisionSequential(*module.latent_pi)
+            module.latent_pi.compute_dtype = dtype
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

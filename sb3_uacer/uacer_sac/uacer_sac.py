@@ -17,6 +17,7 @@ from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
+from sb3_uacer.common.precision import PRECISIONS, compute_dtype
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
@@ -56,6 +57,12 @@ class UACERSAC(SAC):
         environment steps were collected (QARL's "warmup transitions", 5000), counted as
         ``learning_starts`` counts them (``num_timesteps``: each env of a VecEnv counts); the critics
         start at ``learning_starts``
+    :param precision: ``"fp32"`` (SB3's numerics) or ``"bf16"``: the hidden-layer matmuls of the
+        critics and of the actor in bfloat16 with fp32 accumulation, about twice as fast where the
+        hardware multiplies bf16 natively (CPUs with AMX or AVX512-BF16, GPUs of compute capability
+        >= 8.0; refused elsewhere, see ``sb3_uacer.common.precision``). Weights, optimiser states,
+        targets, the critics' outputs, the TDU mean and std, log-probabilities, the TD target, the
+        losses and the entropy coefficient stay fp32; rollouts and ``predict`` compute in fp32
     :param policy_kwargs: as in SB3; ``n_critics`` (K, default 5), ``diversity`` (default True) and
         ``net_arch`` (default 3 x 256) set the ensemble
     """
@@ -80,6 +87,7 @@ class UACERSAC(SAC):
         aggregation_kwargs: dict[str, Any] | None = None,
         uniform_warmup: bool = True,
         actor_learning_starts: int = 0,
+        precision: str = "fp32",
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -106,6 +114,9 @@ class UACERSAC(SAC):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
+        self.precision = precision
         self.aggregation = make_aggregation(aggregation, **(aggregation_kwargs or {}))
         self.aggregation_kwargs = aggregation_kwargs
         env = maybe_make_env(env, verbose)
@@ -165,6 +176,9 @@ class UACERSAC(SAC):
             self.ent_coef = "observation"
         else:
             super()._setup_model()
+        dtype = compute_dtype(self.precision, self.device)
+        if dtype != th.float32:
+            self.policy.set_compute_dtype(dtype)
         self.qf_lr_schedule = FloatSchedule(
             self.learning_rate if self.qf_learning_rate is None else self.qf_learning_rate
         )
