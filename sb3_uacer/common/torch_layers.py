@@ -246,7 +246,7 @@ class EnsembleMLP(nn.Module):
             params = [p.detach() for p in params]
         n_hidden = len(self.weights)
         dtype = self.compute_dtype
-        if dtype is not None and dtype != self.out_weight.dtype:
+        if n_hidden and dtype is not None and dtype != self.out_weight.dtype:
             # each hidden weight cast once for all members; the output layer stays in full precision
             params = [p.to(dtype) for p in params[: 2 * n_hidden]] + params[2 * n_hidden :]
             x = x.to(dtype)

@@ -1,0 +1,220 @@
+"""precision='bf16': bf16 hidden-layer matmuls, everything reduced or compared in fp32, refused without hardware."""
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from torch import nn
+from torch.overrides import TorchFunctionMode
+
+from sb3_uacer import UACERSAC, AdversarialTrainer, experiment
+from sb3_uacer.adversarial import CheckpointEveryIterations, IterationCallback
+from sb3_uacer.common import precision
+from sb3_uacer.common.torch_layers import EnsembleMLP, MixedPrecisionSequential
+
+MIXED = [["relu", "elu"], ["elu", "leaky_relu"], ["leaky_relu", "relu"], ["elu", "elu"], ["relu", "relu"]]
+NO_BF16 = precision.bf16_unsupported_reason("cpu")
+needs_bf16 = pytest.mark.skipif(NO_BF16 is not None, reason=f"no native bf16: {NO_BF16}")
+
+
+def make_model(**kwargs: Any) -> UACERSAC:
+    return UACERSAC(
+        "MlpPolicy",
+        "Pendulum-v1",
+        learning_starts=32,
+        batch_size=32,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32, 32], n_critics=3),
+        **kwargs,
+    )
+
+
+@pytest.mark.parametrize("activations", [MIXED, None])
+def test_bf16_ensemble_follows_fp32_within_bf16_rounding(activations: list[list[str]] | None) -> None:
+    """bf16 keeps 8 bits of mantissa: outputs and gradients agree with fp32 to about 1-2%."""
+    th.manual_seed(0)
+    fp32 = EnsembleMLP(5, 6, [64, 64], activations=activations, diverse_init=True)
+    bf16 = EnsembleMLP(5, 6, [64, 64], activations=activations, diverse_init=True, compute_dtype=th.bfloat16)
+    bf16.load_state_dict(fp32.state_dict())
+    x = th.randn(128, 6)
+    out32, out16 = fp32(x), bf16(x)
+    assert out16.dtype == th.float32 and out16.shape == (5, 128)
+    scale = out32.abs().max()
+    assert (out16 - out32).abs().max() < 0.02 * scale
+    assert (out16 - out32).abs().max() > 0  # it did compute in bf16
+    out32.square().sum().backward()
+    out16.square().sum().backward()
+    for p32, p16 in zip(fp32.parameters(), bf16.parameters(), strict=True):
+        assert p16.grad is not None and p16.grad.dtype == th.float32 and p16.dtype == th.float32
+        assert (p16.grad - p32.grad).norm() < 0.03 * p32.grad.norm()
+
+
+def test_bf16_ensemble_detached_and_no_grad_paths() -> None:
+    th.manual_seed(1)
+    ensemble = EnsembleMLP(5, 4, [16, 16], activations=MIXED, compute_dtype=th.bfloat16)
+    x = th.randn(8, 4, requires_grad=True)
+    with_grad = ensemble(x, detach_weights=True)
+    with th.no_grad():
+        without = ensemble(x)
+    th.testing.assert_close(with_grad.detach(), without, rtol=0, atol=0)
+    with_grad.sum().backward()
+    assert x.grad is not None and x.grad.dtype == th.float32
+    assert all(p.grad is None for p in ensemble.parameters())
+
+
+def test_mixed_precision_mlp_is_bf16_while_training_and_exact_in_eval() -> None:
+    th.manual_seed(2)
+    plain = nn.Sequential(nn.Linear(3, 32), nn.ReLU(), nn.Linear(32, 32), nn.ReLU())
+    mixed = MixedPrecisionSequential(*plain, compute_dtype=th.bfloat16)
+    assert list(mixed.state_dict()) == list(plain.state_dict())  # saved weights load into either
+    x = th.randn(16, 3)
+    mixed.eval()
+    assert th.equal(mixed(x), plain(x))
+    mixed.train()
+    out = mixed(x)
+    assert out.dtype == th.float32 and not th.equal(out, plain(x))
+    th.testing.assert_close(out, plain(x), rtol=0.02, atol=0.02)
+
+
+def test_precision_names_and_missing_hardware_are_clear_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    with pytest.raises(ValueError, match=r"unknown precision 'fp16'; allowed: fp32, bf16"):
+        make_model(precision="fp16")
+    monkeypatch.setattr(th.cpu, "_is_amx_tile_supported", lambda: False)
+    monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda: False)
+    assert not precision.bf16_supported("cpu")
+    with pytest.raises(ValueError, match=r"neither AMX \(lscpu flag amx_bf16\) nor AVX512-BF16"):
+        make_model(precision="bf16")
+    assert make_model(precision="fp32").precision == "fp32"
+
+
+def test_fp32_default_computes_everything_in_fp32() -> None:
+    model = make_model()
+    assert model.precision == "fp32" and model.critic.q_networks.compute_dtype is None
+    assert type(model.actor.latent_pi) is nn.Sequential  # SB3's own actor, untouched
+
+
+class DtypeRecorder(TorchFunctionMode):
+    """The torch functions that returned a bf16 tensor, by name."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.bf16: set[str] = set()
+
+    def __torch_function__(self, func: Any, types: Any, args: Any = (), kwargs: Any = None) -> Any:
+        out = func(*args, **(kwargs or {}))
+        if isinstance(out, th.Tensor) and out.dtype == th.bfloat16:
+            self.bf16.add(getattr(func, "__name__", str(func)))
+        return out
+
+
+# Casts, the hidden layers' matmuls and activations (and the views the ensemble takes of them):
+# nothing that reduces, compares or enters a loss.
+HIDDEN_LAYER_OPS = {
+    "to", "expand", "split", "baddbmm", "linear", "relu", "relu_", "leaky_relu_", "clamp_max", "clamp_min_",
+    "add_", "__getitem__", "apply", "detach",
+}  # fmt: skip
+
+
+@needs_bf16
+def test_bf16_only_in_the_hidden_layers_and_fp32_everywhere_else() -> None:
+    model = make_model(precision="bf16")
+    model.learn(64)
+    assert model.critic.q_networks.compute_dtype == th.bfloat16
+    assert model.critic_target.q_networks.compute_dtype == th.bfloat16
+    assert model.actor.latent_pi.compute_dtype == th.bfloat16
+    outputs: dict[str, th.dtype] = {}
+
+    def record(name: str) -> Any:
+        return lambda module, args, out: outputs.__setitem__(name, out.dtype)
+
+    model.critic.register_forward_hook(record("critic"))
+    model.critic_target.register_forward_hook(record("critic_target"))
+    model.actor.mu.register_forward_hook(record("mu"))
+    model.actor.log_std.register_forward_hook(record("log_std"))
+    recorder = DtypeRecorder()
+    with recorder:
+        model.train(2, 32)
+    assert outputs == dict.fromkeys(["critic", "critic_target", "mu", "log_std"], th.float32)
+    assert recorder.bf16 and recorder.bf16 <= HIDDEN_LAYER_OPS, recorder.bf16 - HIDDEN_LAYER_OPS
+    params = [*model.policy.parameters(), model.log_ent_coef]
+    assert all(p.dtype == th.float32 for p in params)
+    states = [s for opt in (model.actor.optimizer, model.critic.optimizer) for s in opt.state.values()]
+    assert states and all(v.dtype == th.float32 for s in states for v in s.values() if v.dim())
+    model._record_train_stats()
+    logged = model.logger.name_to_value
+    assert all(np.isfinite(logged[f"train/{name}"]) for name in ("critic_loss", "q_target_std", "ent_coef"))
+    assert logged["train/q_target_std"] > 0
+
+
+@needs_bf16
+def test_bf16_is_saved_overridable_on_load_and_keeps_learning(tmp_path: Path) -> None:
+    model = make_model(precision="bf16")
+    model.learn(64)
+    model.save(tmp_path / "model")
+    model.save_replay_buffer(tmp_path / "buffer")
+    loaded = UACERSAC.load(tmp_path / "model", env=gym.make("Pendulum-v1"))
+    loaded.load_replay_buffer(tmp_path / "buffer")
+    assert loaded.precision == "bf16" and loaded.actor.latent_pi.compute_dtype == th.bfloat16
+    obs = np.zeros((1, 3), dtype=np.float32)
+    assert np.array_equal(
+        loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
+    )
+    loaded.learn(32, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 96 and loaded._n_updates > model._n_updates
+    as_fp32 = UACERSAC.load(tmp_path / "model", precision="fp32")
+    assert as_fp32.critic.q_networks.compute_dtype is None
+    for p, q in zip(as_fp32.policy.parameters(), model.policy.parameters(), strict=True):
+        assert th.equal(p, q)
+
+
+class StopAfterTwo(IterationCallback):
+    def on_iteration_end(self, trainer: AdversarialTrainer, iteration: int) -> bool:
+        return iteration < 2
+
+
+@needs_bf16
+def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> None:
+    """oneDNN's bf16 kernels are deterministic on the CPU: a resumed run equals a straight one bit for bit."""
+    agent = {"learning_starts": 15, "batch_size": 8, "precision": "bf16", "policy_kwargs": {"net_arch": [8]}}
+    settings = {
+        "method": "rarl",
+        "method_kwargs": {},
+        "algo": "uacer_sac",
+        "n_iterations": 3,
+        "episodes_per_agent": 1,
+        "adversary_first": True,
+        "env_kwargs": {"horizon": 20},
+        "protagonist": agent,
+        "adversary": agent,
+        "source": "test",
+    }
+    straight = experiment.build_trainer(settings, "Pendulum", seed=3, device="cpu")
+    straight.learn()
+    callbacks = [CheckpointEveryIterations(str(tmp_path)), StopAfterTwo()]
+    experiment.build_trainer(settings, "Pendulum", seed=3, device="cpu", callbacks=callbacks).learn()
+    resumed = AdversarialTrainer.load(tmp_path, env=experiment.task_env("Pendulum", settings), device="cpu")
+    resumed.learn()
+    for agent_name, model in straight.models.items():
+        other = resumed.models[agent_name]
+        assert model.precision == other.precision == "bf16"
+        for p, q in zip(model.policy.state_dict().values(), other.policy.state_dict().values(), strict=True):
+            assert th.equal(p, q), agent_name
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="needs a CUDA device")
+def test_bf16_on_cuda_follows_fp32() -> None:
+    reason = precision.bf16_unsupported_reason("cuda")
+    if reason is not None:
+        pytest.skip(reason)
+    th.manual_seed(0)
+    fp32 = EnsembleMLP(5, 6, [64, 64], activations=MIXED, diverse_init=True).cuda()
+    bf16 = EnsembleMLP(5, 6, [64, 64], activations=MIXED, compute_dtype=th.bfloat16).cuda()
+    bf16.load_state_dict(fp32.state_dict())
+    x = th.randn(128, 6, device="cuda")
+    assert (bf16(x) - fp32(x)).abs().max() < 0.02 * fp32(x).abs().max()
+    model = make_model(precision="bf16", device="cuda")
+    model.learn(64)
+    assert model.critic.q_networks.out_bias.is_cuda
