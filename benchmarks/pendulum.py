@@ -6,6 +6,9 @@ TDU). Each (algorithm, seed) run is its own process with one torch thread; the f
 evaluated deterministically. The rl-zoo reference for SAC is -156.995 +- 88.714.
 
     python benchmarks/pendulum.py --seeds 0 1 2 --workers 2 --write benchmarks/pendulum.md
+    python benchmarks/pendulum.py --algos UACERSAC --precision fp32 bf16 --write benchmarks/pendulum_precision.md
+
+``--precision`` lists UACERSAC's precisions (``UACERSAC bf16`` in the table); SB3's SAC is fp32.
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ ZOO_SAC_PENDULUM = dict(learning_rate=1e-3)
 TIMESTEPS = 20_000
 
 
-def run(job: tuple[str, int, int, int]) -> dict:
-    algo_name, seed, timesteps, eval_episodes = job
+def run(job: tuple[str, str, int, int, int]) -> dict:
+    algo_name, precision, seed, timesteps, eval_episodes = job
     import torch as th
     from stable_baselines3 import SAC
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -32,15 +35,18 @@ def run(job: tuple[str, int, int, int]) -> dict:
     from sb3_uacer import UACERSAC
 
     th.set_num_threads(1)
-    algo = {"UACERSAC": UACERSAC, "SAC": SAC}[algo_name]
-    model = algo("MlpPolicy", "Pendulum-v1", seed=seed, **ZOO_SAC_PENDULUM)
+    if algo_name == "SAC":
+        model = SAC("MlpPolicy", "Pendulum-v1", seed=seed, **ZOO_SAC_PENDULUM)
+    else:
+        model = UACERSAC("MlpPolicy", "Pendulum-v1", seed=seed, precision=precision, **ZOO_SAC_PENDULUM)
     start = time.perf_counter()
     model.learn(timesteps)
     seconds = time.perf_counter() - start
     env = Monitor(gym.make("Pendulum-v1"))
     env.reset(seed=10_000 + seed)
     returns, _ = evaluate_policy(model, env, n_eval_episodes=eval_episodes, return_episode_rewards=True)
-    return {"algo": algo_name, "seed": seed, "returns": returns, "seconds": seconds}
+    name = algo_name if precision == "fp32" else f"{algo_name} {precision}"
+    return {"algo": name, "seed": seed, "returns": returns, "seconds": seconds}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -49,13 +55,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--timesteps", type=int, default=TIMESTEPS)
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--algos", nargs="+", default=["UACERSAC", "SAC"], choices=["UACERSAC", "SAC"])
+    parser.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"])
     parser.add_argument("--write", help="write the Markdown results to this file")
     args = parser.parse_args(argv)
 
+    variants = [
+        (algo, precision)
+        for algo in args.algos
+        for precision in (args.precision if algo == "UACERSAC" else ["fp32"])
+    ]
     jobs = [
-        (algo, seed, args.timesteps, args.eval_episodes)
+        (algo, precision, seed, args.timesteps, args.eval_episodes)
         for seed in args.seeds
-        for algo in ("UACERSAC", "SAC")
+        for algo, precision in variants
     ]
     wall = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
@@ -66,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
         "| algorithm | per-seed mean return | mean over seeds | std over all episodes | train minutes / run |",
         "|---|---|---|---|---|",
     ]
-    for algo in ("UACERSAC", "SAC"):
+    for algo in dict.fromkeys(r["algo"] for r in results):
         runs = [r for r in results if r["algo"] == algo]
         per_seed = ", ".join(f"{np.mean(r['returns']):.1f}" for r in runs)
         episodes = np.concatenate([r["returns"] for r in runs])

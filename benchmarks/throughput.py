@@ -5,6 +5,10 @@ compare code under the same machine load. Reported: the median steps/s over the 
 its ratio to SB3 SAC with the same number of critics.
 
     python benchmarks/throughput.py --threads 2 --rounds 5 --steps 200 --write benchmarks/throughput.md
+    python benchmarks/throughput.py --threads 1 --ks 2 5 --precision fp32 bf16
+
+``--precision`` lists UACERSAC's precisions to time; SB3's SAC is always fp32, the baseline of every
+ratio.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import platform
 import statistics
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch as th
 from stable_baselines3 import SAC
@@ -29,6 +33,7 @@ class Config:
     k: int
     algo: type[BaseAlgorithm]
     policy_kwargs: dict
+    kwargs: dict = field(default_factory=dict)
 
     def build(self, env_id: str, batch_size: int, seed: int, device: str) -> BaseAlgorithm:
         return self.algo(
@@ -39,18 +44,35 @@ class Config:
             seed=seed,
             device=device,
             policy_kwargs=dict(net_arch=[256, 256, 256], n_critics=self.k, **self.policy_kwargs),
+            **self.kwargs,
         )
 
 
-def configs(ks: list[int]) -> list[Config]:
+def configs(ks: list[int], precisions: list[str]) -> list[Config]:
     out = []
     for k in ks:
-        out += [
-            Config(f"SB3 SAC n_critics={k}", k, SAC, {}),
-            Config(f"UACERSAC K={k} diversity off", k, UACERSAC, {"diversity": False}),
-            Config(f"UACERSAC K={k} diversity on", k, UACERSAC, {"diversity": True}),
-        ]
+        out.append(Config(f"SB3 SAC n_critics={k}", k, SAC, {}))
+        for precision in precisions:
+            suffix = "" if precisions == ["fp32"] else f" {precision}"
+            for diversity in (False, True):
+                name = f"UACERSAC K={k}{suffix} diversity {'on' if diversity else 'off'}"
+                out.append(Config(name, k, UACERSAC, {"diversity": diversity}, {"precision": precision}))
     return out
+
+
+def cpu_model() -> str:
+    """The CPU's model name and its bf16 flags, as lscpu shows them (the machine behind the figures)."""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            info = handle.read()
+    except OSError:
+        return platform.processor() or platform.machine()
+    model = next((line.split(":", 1)[1].strip() for line in info.splitlines() if "model name" in line), "?")
+    flags = next(
+        (line.split(":", 1)[1].split() for line in info.splitlines() if line.startswith("flags")), []
+    )
+    wanted = [flag for flag in ("avx512f", "avx512_bf16", "amx_bf16", "amx_tile") if flag in flags]
+    return f"{model} ({' '.join(wanted) or 'no avx512f/bf16/amx flags'})"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -62,11 +84,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=200, help="environment steps timed per round")
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"])
     parser.add_argument("--write", help="write the Markdown table to this file")
     args = parser.parse_args(argv)
 
     th.set_num_threads(args.threads)
-    runs = configs(args.ks)
+    runs = configs(args.ks, args.precision)
     models = []
     for config in runs:
         model = config.build(args.env, args.batch_size, seed=0, device=args.device)
@@ -85,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
     lines = [
         f"env {args.env}, net 3 x 256, batch {args.batch_size}, {args.threads} torch threads, device "
         f"{args.device}, {args.rounds} rounds x {args.steps} steps, torch {th.__version__}, "
-        f"{platform.processor() or platform.machine()}",
+        f"{cpu_model()}",
         "",
         "| configuration | env steps/s (median) | ms/step | ratio to SB3 SAC, same K |",
         "|---|---|---|---|",

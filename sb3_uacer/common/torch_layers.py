@@ -19,15 +19,17 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "leaky_relu": nn.Lea
 def _elu_(hidden: th.Tensor) -> th.Tensor:
     """ELU (alpha 1) in place, as ``max(x, 0) + (exp(min(x, 0)) - 1)`` on the CPU.
 
-    ``F.elu_`` computes ``expm1``, which torch's CPU kernels do not vectorize: ~5x the cost of
-    ``exp`` on AVX-512, the largest elementwise cost of a diverse ensemble. ``exp(x) - 1`` differs
-    from ``expm1(x)`` by at most one rounding of 1 (6e-8 in fp32). The exponential is taken in
-    (at least) fp32 also for a bf16 input, so the result is rounded to bf16 once.
+    ``F.elu_`` computes ``expm1``, which torch's CPU kernels do not vectorize: ~2x the cost of
+    this form in fp32, the largest elementwise cost of a diverse ensemble. ``exp(x) - 1`` differs
+    from ``expm1(x)`` by at most one rounding of 1 (6e-8 in fp32). A bf16 input is computed in
+    fp32 and rounded once (bf16 elementwise kernels convert on every op; this is faster).
     """
     if not hidden.is_cpu:
         return F.elu_(hidden)
-    negative = th.clamp_max(hidden, 0.0).to(th.promote_types(hidden.dtype, th.float32)).exp_().sub_(1.0)
-    return hidden.clamp_min_(0.0).add_(negative)
+    full = hidden if hidden.dtype in (th.float32, th.float64) else hidden.float()
+    negative = th.clamp_max(full, 0.0).exp_().sub_(1.0)
+    full.clamp_min_(0.0).add_(negative)
+    return hidden if full is hidden else hidden.copy_(full)
 
 
 _IN_PLACE: dict[str, Callable[[th.Tensor], th.Tensor]] = {
@@ -59,6 +61,51 @@ def _activate_runs_in_place(hidden: th.Tensor, runs: Runs) -> th.Tensor:
     for start, end, name in runs:
         _IN_PLACE[name](hidden[start:end])
     return hidden
+
+
+class ReducedPrecisionOutput(th.autograd.Function):
+    """The output layer ``(K, batch, d) -> (K, batch)`` of reduced-precision hidden units, in full precision.
+
+    The product is accumulated in the weights' dtype (fp32: a Q value of -1000 keeps its
+    resolution). The backward computes the hidden units' gradient in their own (reduced)
+    dtype, the dtype autograd would cast it to anyway, and the weight gradient as one
+    reduced-precision matmul, instead of full-size fp32 products and casts.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, hidden: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+        ctx.save_for_backward(hidden, weight)
+        return _full_precision_output(hidden, weight, bias)
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor | None, th.Tensor | None, th.Tensor | None]:
+        hidden, weight = ctx.saved_tensors
+        low = grad.to(hidden.dtype)
+        grad_hidden = grad_weight = grad_bias = None
+        if ctx.needs_input_grad[0]:
+            grad_hidden = low.unsqueeze(-1) * weight.to(hidden.dtype)
+        if ctx.needs_input_grad[1]:
+            grad_weight = th.bmm(low.unsqueeze(1), hidden).to(weight.dtype)
+        if ctx.needs_input_grad[2]:
+            grad_bias = grad.sum(dim=1, keepdim=True)
+        return grad_hidden, grad_weight, grad_bias
+
+
+def _full_precision_output(hidden: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    return th.baddbmm(bias.unsqueeze(-1), hidden.to(weight.dtype), weight.transpose(1, 2)).squeeze(-1)
+
+
+def _output_layer(hidden: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """``sum_j hidden_j weight_j + bias`` per member: ``(K, batch, d)``, ``(K, 1, d)``, ``(K, 1)`` -> ``(K, batch)``.
+
+    In the weights' precision. For hidden units in the same precision a multiply-and-sum, which
+    is 2% faster than a one-column matmul (PERFORMANCE.md).
+    """
+    if hidden.dtype == weight.dtype:
+        return (hidden * weight).sum(dim=-1) + bias
+    if th.is_grad_enabled():
+        return ReducedPrecisionOutput.apply(hidden, weight, bias)
+    return _full_precision_output(hidden, weight, bias)
 
 
 class MemberActivations(th.autograd.Function):
@@ -190,9 +237,12 @@ class EnsembleMLP(nn.Module):
     def _plan(self, device: th.device) -> list[tuple[int, list[Runs]]]:
         """Per member group: its size and its activation runs per layer (cached per thread count).
 
-        Groups split the members among CPU threads; on an accelerator all members form one group.
+        Groups split the members among CPU threads; on an accelerator all members form one group,
+        and so they do for reduced-precision matmuls (oneDNN's bf16 kernels share out each matrix
+        among the threads, and a second group would only double the small ops).
         """
-        n_threads = th.get_num_threads() if device.type == "cpu" else 1
+        reduced = self.compute_dtype not in (None, self.out_weight.dtype)
+        n_threads = th.get_num_threads() if device.type == "cpu" and not reduced else 1
         if n_threads not in self._plans:
             plan, start = [], 0
             for size in member_groups(self.n_members, n_threads):
@@ -260,7 +310,7 @@ class EnsembleMLP(nn.Module):
             hidden = x.expand(size, *x.shape)
             for layer in range(n_hidden):
                 hidden = self._activate(th.baddbmm(biases[layer], hidden, weights[layer]), runs[layer])
-            outputs.append((hidden.to(group[-2].dtype) * group[-2]).sum(dim=-1) + group[-1])
+            outputs.append(_output_layer(hidden, group[-2], group[-1]))
         return outputs[0] if len(outputs) == 1 else th.cat(outputs)
 
 

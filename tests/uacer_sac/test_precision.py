@@ -113,7 +113,7 @@ class DtypeRecorder(TorchFunctionMode):
 # Casts, the hidden layers' matmuls and activations (and the views the ensemble takes of them):
 # nothing that reduces, compares or enters a loss.
 HIDDEN_LAYER_OPS = {
-    "to", "expand", "split", "baddbmm", "linear", "relu", "relu_", "leaky_relu_", "clamp_max", "clamp_min_",
+    "to", "expand", "split", "baddbmm", "linear", "relu", "relu_", "leaky_relu_", "clamp_max", "clamp_min_", "copy_",
     "add_", "__getitem__", "apply", "detach",
 }  # fmt: skip
 
@@ -218,3 +218,16 @@ def test_bf16_on_cuda_follows_fp32() -> None:
     model = make_model(precision="bf16", device="cuda")
     model.learn(64)
     assert model.critic.q_networks.out_bias.is_cuda
+
+
+@pytest.mark.parametrize("dtype", [th.float32, th.bfloat16])
+def test_elu_without_expm1_is_elu_to_one_rounding(dtype: th.dtype) -> None:
+    from sb3_uacer.common.torch_layers import _IN_PLACE
+
+    x = th.linspace(-12, 6, 5001).to(dtype)
+    out = _IN_PLACE["elu"](x.clone())
+    exact = th.nn.functional.elu(x.double())
+    assert out.dtype == dtype
+    tolerance = 1.2e-7 if dtype == th.float32 else 2.0**-8  # one rounding: of 1 (fp32), of the result (bf16)
+    assert ((out.double() - exact).abs() <= tolerance * exact.abs().clamp_min(1.0)).all()
+    assert th.equal(out[x > 0], x[x > 0])
