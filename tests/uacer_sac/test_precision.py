@@ -231,3 +231,44 @@ def test_elu_without_expm1_is_elu_to_one_rounding(dtype: th.dtype) -> None:
     tolerance = 1.2e-7 if dtype == th.float32 else 2.0**-8  # one rounding: of 1 (fp32), of the result (bf16)
     assert ((out.double() - exact).abs() <= tolerance * exact.abs().clamp_min(1.0)).all()
     assert th.equal(out[x > 0], x[x > 0])
+
+
+@needs_bf16
+def test_the_zoo_and_the_adversarial_cli_take_the_precision(tmp_path: Path) -> None:
+    from sb3_uacer.__main__ import main as cli
+    from sb3_uacer.zoo.__main__ import main as zoo
+
+    config = Path(__file__).parents[2] / "zoo_configs"
+    zoo(
+        [
+            "train",
+            *("--algo", "uacer_sac", "--env", "Pendulum-v1", "-f", str(tmp_path / "zoo"), "--seed", "1"),
+            *("--verbose", "0", "--env-kwargs", "max_episode_steps:50", "--eval-freq", "-1"),
+            *("-conf", str(config / "uacer_sac.yml"), "-n", "120", "-params", "learning_starts:100"),
+            *('policy_kwargs:"dict(n_critics=2, net_arch=[16])"', "precision:'bf16'"),
+        ]
+    )
+    zoo_model = UACERSAC.load(tmp_path / "zoo" / "uacer_sac" / "Pendulum-v1_1" / "Pendulum-v1.zip")
+    assert zoo_model.precision == "bf16" and zoo_model.critic.q_networks.compute_dtype == th.bfloat16
+    status = cli(
+        [
+            "train",
+            *("--config", str(config / "adversarial" / "rarl_uacer.yml"), "--env", "Pendulum", "--seed", "0"),
+            *("-n", "1", "-f", str(tmp_path / "logs")),
+            *("-params", "protagonist.precision:bf16", "adversary.precision:bf16", "episodes_per_agent:1"),
+            *(
+                "protagonist.learning_starts:20",
+                "protagonist.batch_size:8",
+                "protagonist.policy_kwargs:{net_arch: [8]}",
+            ),
+            *(
+                "adversary.learning_starts:20",
+                "adversary.batch_size:8",
+                "adversary.policy_kwargs:{net_arch: [8]}",
+            ),
+            "env_kwargs:{horizon: 30}",
+        ]
+    )
+    assert status == 0
+    final = tmp_path / "logs" / "Pendulum" / "rarl_uacer" / "seed_0" / "protagonist.zip"
+    assert UACERSAC.load(final).precision == "bf16"
