@@ -1,19 +1,23 @@
-"""Estimated compute of a study's runs, from the step costs measured on this machine (CPU, 3 x 256 networks).
+"""Estimated compute of a study's runs, from measured step costs (CPU, 3 x 256 networks).
 
     python benchmarks/study_cost.py benchmarks/study_paper.yml benchmarks/study_paper_k.yml
+    python benchmarks/study_cost.py --costs amx-bf16 benchmarks/study_paper.yml benchmarks/study_paper_k.yml
 
 Per run: gradient steps (per agent: (env steps - learning_starts) / train_freq) times the measured cost
 of one gradient step at the run's K and diversity, plus every env step (training and the robustness
 sweeps) at the measured rollout cost. The gradient-step costs are benchmarks/throughput.md's ms per env
-step (2 threads, one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout,
-interpolated linearly in K between the measured K = 2, 5, 10. Only runs at the paper's network size are
-estimated: smaller networks are far cheaper and not covered by these measurements.
+step (one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated
+linearly in K between the measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
+(2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower), ``amx-fp32`` and
+``amx-bf16`` (1 thread on the Xeon with AMX, 2026-12-15, ``precision="fp32"`` / ``"bf16"``). Only runs
+at the paper's network size are estimated: smaller networks are far cheaper and not covered.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections import defaultdict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,8 +27,6 @@ from sb3_uacer.envs import TASKS
 from sb3_uacer.sweep import load_study
 
 MEASURED_K = (2, 5, 10)
-GRADIENT_MS = {False: (15.0, 28.8, 44.6), True: (17.1, 30.5, 53.1)}
-"""ms per gradient step by diversity, at K = 2, 5, 10 (throughput.md, 2 threads, minus rollout)."""
 ROLLOUT_MS = 1.5
 """ms per training env step outside the gradient step (PERFORMANCE.md: 1.3-1.7 ms)."""
 EVAL_MS = 0.9
@@ -33,8 +35,32 @@ ONE_THREAD = 1.47
 """1-thread / 2-thread time of a gradient step (PERFORMANCE.md: SB3 SAC 43.3 / 29.5 ms)."""
 
 
-def run_hours(config: dict, task: str, n_iterations: int) -> tuple[float, str]:
-    """Hours of one run on 2 threads, and its kind (for the summary)."""
+@dataclass(frozen=True)
+class StepCosts:
+    """ms per gradient step by diversity at K = 2, 5, 10, and the threads they were measured on."""
+
+    gradient_ms: dict[bool, tuple[float, float, float]]
+    threads: int
+
+
+def _minus_rollout(*ms_per_env_step: float) -> tuple[float, float, float]:
+    return tuple(ms - ROLLOUT_MS for ms in ms_per_env_step)  # type: ignore[return-value]
+
+
+COSTS = {
+    "avx512-fp32": StepCosts({False: (15.0, 28.8, 44.6), True: (17.1, 30.5, 53.1)}, threads=2),
+    "amx-fp32": StepCosts(
+        {False: _minus_rollout(15.1, 29.4, 55.3), True: _minus_rollout(16.2, 32.6, 65.3)}, 1
+    ),
+    "amx-bf16": StepCosts(
+        {False: _minus_rollout(11.2, 17.3, 27.0), True: _minus_rollout(12.4, 19.7, 34.0)}, 1
+    ),
+}
+"""The measured step costs (throughput.md's tables)."""
+
+
+def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> tuple[float, str]:
+    """Hours of one run on ``costs.threads`` threads, and its kind (for the summary)."""
     agent = config["protagonist"]
     policy_kwargs = agent.get("policy_kwargs", {})
     if policy_kwargs.get("net_arch") != [256, 256, 256]:
@@ -44,7 +70,7 @@ def run_hours(config: dict, task: str, n_iterations: int) -> tuple[float, str]:
     agents = 2 if METHODS[config["method"]].needs_adversary else 1
     env_steps = n_iterations * config["episodes_per_agent"] * horizon
     gradient_steps = max(env_steps - agent.get("learning_starts", 100), 0) / agent.get("train_freq", 1)
-    gradient_ms = float(np.interp(k, MEASURED_K, GRADIENT_MS[diversity]))
+    gradient_ms = float(np.interp(k, MEASURED_K, costs.gradient_ms[diversity]))
     evaluation = config["evaluation"].get("every_iterations", 5)
     grid_points = 121
     eval_steps = (n_iterations // evaluation) * grid_points * horizon
@@ -58,26 +84,25 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("studies", nargs="+")
+    parser.add_argument("--costs", choices=sorted(COSTS), default="avx512-fp32")
     args = parser.parse_args()
+    costs = COSTS[args.costs]
     kinds: dict[str, list[float]] = defaultdict(list)
     for path in args.studies:
         for run in load_study(path).runs:
             config = experiment.load_config(run.config, run.task, list(run.params))
-            hours, kind = run_hours(config, run.task, run.n_iterations)
+            hours, kind = run_hours(config, run.task, run.n_iterations, costs)
             kinds[kind].append(hours)
-    print(
-        "| runs | kind | hours per run (2 threads) | machine-hours (2 threads) | core-hours (1 thread per run) |"
-    )
-    print("|---|---|---|---|---|")
+    one_thread = ONE_THREAD if costs.threads == 2 else 1.0
+    threads = f"{costs.threads} thread{'s' if costs.threads > 1 else ''}"
+    print(f"| runs | kind | hours per run ({threads}) | core-hours (1 thread per run) |")
+    print("|---|---|---|---|")
     total = 0.0
     for kind, hours in sorted(kinds.items()):
         total += sum(hours)
-        print(
-            f"| {len(hours)} | {kind} | {np.mean(hours):.1f} | {sum(hours):.0f} | "
-            f"{sum(hours) * ONE_THREAD:.0f} |"
-        )
+        print(f"| {len(hours)} | {kind} | {np.mean(hours):.1f} | {sum(hours) * one_thread:.0f} |")
     n_runs = sum(len(hours) for hours in kinds.values())
-    print(f"| {n_runs} | all | | {total:.0f} | {total * ONE_THREAD:.0f} |")
+    print(f"| {n_runs} | all | | {total * one_thread:.0f} |")
 
 
 if __name__ == "__main__":

@@ -17,3 +17,7 @@ configs:
 tasks: [WalkerRun, HopperHop]
 seeds: [0, 1, 2, 3, 4]
 threads_per_run: 1
+# bf16 matmuls for every agent (benchmarks/throughput.md: K = 5 at 1.9x SB3's SAC on one thread of a
+# CPU with AMX, against 1.15x in fp32). On a CPU or GPU without native bf16 the runs refuse to start
+# with the reason: delete this line to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
+params: ["protagonist.precision:bf16", "adversary.precision:bf16"]

@@ -26,7 +26,9 @@ def test_each_study_file_expands_to_configs_x_tasks_x_seeds(path: str) -> None:
 
 def test_the_paper_study_runs_at_the_paper_budget() -> None:
     study = load_study("benchmarks/study_paper.yml")
-    assert {run.n_iterations for run in study.runs} == {200} and all(not run.params for run in study.runs)
+    assert {run.n_iterations for run in study.runs} == {200}
+    bf16 = ("protagonist.precision:bf16", "adversary.precision:bf16")
+    assert all(tuple(run.params) == bf16 for run in study.runs)  # the only change of the configs
     methods = {Path(run.config).stem for run in study.runs}
     for method in ("sac", "rarl", "qarl", "mixedne_ld", "cat"):
         assert {method, f"{method}_uacer"} <= methods
