@@ -11,6 +11,8 @@ STUDIES = {
     "benchmarks/study_small.yml": (6, {"Pendulum", "CartpoleSwingup"}, 3),
     "benchmarks/study_paper.yml": (19, {"CartpoleSwingupSparse", "WalkerRun", "HopperHop", "CheetahRun"}, 5),
     "benchmarks/study_paper_k.yml": (9, {"WalkerRun", "HopperHop"}, 5),
+    "benchmarks/study_precision_fp32.yml": (1, {"Pendulum"}, 3),
+    "benchmarks/study_precision_bf16.yml": (1, {"Pendulum"}, 3),
 }
 
 

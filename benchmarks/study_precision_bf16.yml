@@ -1,0 +1,11 @@
+# The main job's config (QARL + UACER on the cheap adversarial Pendulum, 20 iterations) with bf16 agents,
+# 3 seeds, one thread per run: the learning-parity check of precision="bf16" (benchmarks/precision.md).
+#
+#   python -m sb3_uacer sweep --config benchmarks/study_precision_bf16.yml
+output: runs/precision_bf16
+configs: [zoo_configs/adversarial/qarl_uacer.yml]
+tasks: [Pendulum]
+seeds: [0, 1, 2]
+workers: 1
+threads_per_run: 1
+params: ["protagonist.precision:bf16", "adversary.precision:bf16"]
