@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
+from stable_baselines3.common.buffers import NStepReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.envs import BitFlippingEnv
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 from torch import nn
 
@@ -165,3 +168,38 @@ def test_vec_normalize_normalizes_the_sampled_batches() -> None:
     model.replay_buffer.sample = lambda batch_size, env=None: seen.append(env) or sample(batch_size, env=env)
     model.train(gradient_steps=2, batch_size=8)
     assert seen == [env, env]
+
+
+def test_n_step_returns_bootstrap_with_the_buffers_discounts() -> None:
+    """``n_steps > 1``: SB3's n-step buffer gives each sample its own discount, which the target uses."""
+    model = UACERSAC(
+        "MlpPolicy",
+        "Pendulum-v1",
+        n_steps=3,
+        aggregation="mean",
+        ent_coef=0.1,
+        learning_rate=0.0,
+        policy_kwargs=dict(net_arch=[4], n_critics=2),
+        **SMALL,
+    )
+    assert isinstance(model.replay_buffer, NStepReplayBuffer) and model.replay_buffer.n_steps == 3
+    model.set_logger(configure(None, []))
+    with th.no_grad():
+        for p in model.critic.parameters():
+            p.zero_()
+        model.critic.q_networks.out_bias.copy_(th.tensor([[1.0], [3.0]]))
+    model.critic_target.load_state_dict(model.critic.state_dict())
+    rewards, dones = th.tensor([[1.0], [0.0], [2.0], [1.0]]), th.tensor([[0.0], [0.0], [0.0], [1.0]])
+    discounts = th.tensor([[0.5], [0.25], [0.9], [0.8]])
+    batch = ReplayBufferSamples(th.zeros(4, 3), th.zeros(4, 1), th.zeros(4, 3), dones, rewards, discounts)
+    model.replay_buffer.sample = lambda batch_size, env=None: batch
+    model.actor.action_log_prob = lambda obs: (
+        th.zeros(obs.shape[0], 1, requires_grad=True),
+        th.full((obs.shape[0],), -1.0),
+    )
+    model.train(gradient_steps=1, batch_size=4)
+    model._record_train_stats()
+
+    target = rewards.flatten() + (1 - dones.flatten()) * discounts.flatten() * (2.0 + 0.1)
+    expected = 0.5 * sum(((q - target) ** 2).mean() for q in (1.0, 3.0))
+    assert model.logger.name_to_value["train/critic_loss"] == pytest.approx(expected.item(), rel=1e-5)
