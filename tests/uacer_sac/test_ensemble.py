@@ -78,6 +78,25 @@ def test_vectorized_equals_independent_mlps(
         th.testing.assert_close(ensemble.out_bias.grad[k], linears[-1].bias.grad)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("dtype", [th.float64, th.float32])
+def test_no_grad_path_equals_independent_mlps(
+    dtype: th.dtype, threads: int, request: pytest.FixtureRequest
+) -> None:
+    """The target critic's forward (no autograd, activations in place) with mixed activations."""
+    if threads == 2:
+        request.getfixturevalue("two_threads")
+    th.manual_seed(3)
+    ensemble = EnsembleMLP(5, 6, [8, 7, 5], activations=MIXED, diverse_init=True).double()
+    mlps = [member_as_mlp(ensemble, k, MIXED[k]) for k in range(5)]
+    x = th.randn(10, 6, dtype=th.float64)
+    with th.no_grad():
+        expected = th.stack([mlp(x).squeeze(-1) for mlp in mlps]).to(dtype)
+        out = ensemble.to(dtype)(x.to(dtype))
+    assert not out.requires_grad
+    th.testing.assert_close(out, expected)
+
+
 def test_detached_weights_give_input_gradients_only() -> None:
     th.manual_seed(1)
     ensemble = EnsembleMLP(3, 4, [8, 8], activations=[row[:2] for row in MIXED[:3]])
