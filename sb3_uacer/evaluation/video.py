@@ -71,6 +71,8 @@ def _draw_text(image: Any, text: str) -> None:
     """``text`` in white on a black box in the top-left corner of the PIL ``image``."""
     from PIL import ImageDraw
 
+    if not text:
+        return
     draw = ImageDraw.Draw(image)
     font = _font(image.height)
     *_, right, bottom = draw.multiline_textbbox((4, 2), text, font=font)

@@ -1,0 +1,202 @@
+"""``python -m sb3_uacer video``: frame counts, the force drawn only when applied, MP4 and GIF, clear errors."""
+
+import json
+from pathlib import Path
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+import torch as th
+import yaml
+from PIL import Image
+
+from sb3_uacer import experiment
+from sb3_uacer.__main__ import main
+from sb3_uacer.envs import make_shared_env, perturb
+from sb3_uacer.evaluation import video
+
+SIZE = ("--width", "64", "--height", "48")
+TINY = {"learning_starts": 10, "batch_size": 8, "policy_kwargs": {"net_arch": [8], "n_critics": 2}}
+
+
+def _run_folder(folder: Path, task: str, method: str) -> Path:
+    """An untrained run in the layout training writes; the adversary's mean action is ~+1 (tanh(3))."""
+    entry = {"method": method, "protagonist": TINY, "adversary": TINY}
+    if method == "qarl":
+        entry["method_kwargs"] = {"performance_lower_bound": -400.0}
+        entry["adversary"] = {**TINY, "ent_coef": "observation"}
+    folder.mkdir(parents=True)
+    (folder / "run.yml").write_text(yaml.safe_dump({task: entry}))
+    config = experiment.load_config(folder / "run.yml", task)
+    trainer = experiment.build_trainer(config, task, seed=0, device="cpu")
+    (folder / "config.json").write_text(json.dumps({"task": task, "seed": 0, "config": config}))
+    if trainer.adversary is not None:
+        with th.no_grad():
+            trainer.adversary.actor.mu.bias.fill_(3.0)
+    for agent, model in trainer.models.items():
+        model.save(folder / f"{agent}.zip")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def pendulum_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _run_folder(tmp_path_factory.mktemp("video") / "pendulum", "Pendulum", "qarl")
+
+
+def _frames(
+    run: Path, physics: dict | None = None, adversary: bool = True, steps: int = 3, size: tuple = (160, 120)
+) -> list[np.ndarray]:
+    meta, protagonist, opponent = video.load_run(run, adversary)
+    env = experiment.task_env(meta["task"], meta["config"])()
+    with perturb(env, physics or {}):
+        renderer = video.frame_renderer(env, *size)
+        frames = list(video.episode_frames(env, protagonist, opponent, renderer, 1, 0, steps))
+    renderer.close()
+    return frames
+
+
+def _below_text(frame: np.ndarray) -> np.ndarray:
+    """The rows under the black box of the corner text (the step and the return differ between runs)."""
+    return frame[(frame[:, 0] == 0).all(axis=-1).argmin() :]
+
+
+def _red(frame: np.ndarray) -> np.ndarray:
+    """Where the frame has the arrow's colour."""
+    return (np.abs(frame.astype(int) - video.ARROW_RGB).max(axis=-1) < 10).nonzero()
+
+
+def test_pendulum_mp4_has_one_frame_per_step_and_reset(pendulum_run, tmp_path, capsys):
+    out = tmp_path / "pendulum.mp4"
+    main(["video", str(pendulum_run), "--episodes", "2", "--max-steps", "4", "--out", str(out), *SIZE])
+    assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 2 * (4 + 1)
+    assert f"wrote {out}: 10 frames at 30 fps" in capsys.readouterr().out
+
+
+def test_pendulum_force_on_vs_off(pendulum_run, tmp_path):
+    pushed = video.main([str(pendulum_run), "--max-steps", "5", "--out", str(tmp_path / "on.mp4"), *SIZE])
+    alone = video.main([str(pendulum_run), "--max-steps", "5", "--no-adversary", *SIZE])
+    assert alone.path == pendulum_run / "video_no_adversary.mp4"
+    assert pushed.returns != alone.returns  # the force acts on the dynamics
+    with_force, without = _frames(pendulum_run), _frames(pendulum_run, adversary=False)
+    assert len(with_force) == len(without) == 4
+    assert np.array_equal(with_force[0], without[0])  # the same reset, no force yet
+    for frame_with, frame_without in zip(with_force[1:], without[1:], strict=True):
+        assert len(_red(frame_with)[0]) > 0 and len(_red(frame_without)[0]) == 0
+
+
+@pytest.mark.parametrize(("torque", "side"), [(0.5, -1), (-0.5, 1)])
+def test_pendulum_arrow_points_along_the_torque(torque, side):
+    """Upright (theta = 0) a positive torque turns the pendulum counter-clockwise: its arrow points left."""
+    env = make_shared_env("Pendulum")
+    renderer = video.PendulumFrames(env, 200, 200)
+    upright = np.array([1.0, 0.0, 0.0], dtype=np.float32)
+    assert len(_red(renderer.frame(upright, np.zeros(1), ""))[0]) == 0
+    _, columns = _red(renderer.frame(upright, np.array([torque]), ""))
+    assert np.sign(columns.mean() - 100) == side
+
+
+def test_physics_perturbation_changes_the_pendulum(pendulum_run, capsys):
+    nominal = video.main([str(pendulum_run), "--max-steps", "5", *SIZE])
+    longer = video.main([str(pendulum_run), "--max-steps", "5", "--physics", "length=1.5", *SIZE])
+    assert nominal.path == pendulum_run / "video.mp4"
+    assert longer.path == pendulum_run / "video_length-1.5.mp4" and longer.path.is_file()
+    assert longer.returns != nominal.returns
+    nominal_frame, longer_frame = (
+        _frames(pendulum_run, steps=0)[0],
+        _frames(pendulum_run, {"length": 1.5}, steps=0)[0],
+    )
+    assert not np.array_equal(nominal_frame, longer_frame)  # the rod is drawn to scale
+
+
+def test_gif_without_ffmpeg(pendulum_run, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(video, "_ffmpeg_available", lambda: False)
+    main(
+        [
+            "video",
+            str(pendulum_run),
+            "--max-steps",
+            "5",
+            "--no-adversary",
+            "--out",
+            str(tmp_path / "v.mp4"),
+            *SIZE,
+        ]
+    )
+    with Image.open(tmp_path / "v.gif") as gif:
+        assert gif.n_frames == 6
+    assert "writing a GIF" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (
+            ["--physics", "mass"],
+            "--physics expects NAME=NUMBER (e.g. mass:torso=5.0 or friction=0.1), got 'mass'",
+        ),
+        (["--physics", "mass=heavy"], "got 'mass=heavy'"),
+        (
+            ["--physics", "torso=2"],
+            "Pendulum: unknown physics parameter 'torso'; use one of ['mass', 'length', 'gravity']",
+        ),
+        (["--physics", "length=0"], "physics parameter 'length' must be > 0, got 0.0"),
+        (["--out", "v.avi"], "the video file must end in .mp4 or .gif, got 'v.avi'"),
+        (["--episodes", "0"], "n_episodes must be an integer >= 1, got 0"),
+        (["--max-steps", "0"], "max_steps must be an integer >= 1 or None, got 0"),
+    ],
+)
+def test_bad_arguments(pendulum_run, capsys, arguments, message):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["video", str(pendulum_run), *arguments])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_missing_run_files(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["video", str(tmp_path)])
+    assert f"{tmp_path / 'config.json'} not found: RUN_DIR must be a run folder" in capsys.readouterr().err
+
+
+def test_no_opengl_is_reported(tmp_path, monkeypatch, capsys):
+    """A MuJoCo run with rendering switched off (no EGL or OSMesa library) exits saying so."""
+    run = _run_folder(tmp_path / "cartpole", "CartpoleSwingup", "sac")
+    monkeypatch.setenv("MUJOCO_GL", "disable")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["video", str(run), *SIZE])
+    assert exit_info.value.code == 1
+    error = capsys.readouterr().err
+    assert "error: no OpenGL backend: MUJOCO_GL='disable'" in error and "MUJOCO_GL=osmesa" in error
+
+
+@pytest.fixture(scope="module")
+def opengl() -> None:
+    try:
+        video.check_opengl()
+    except video.NoOpenGLError as error:
+        pytest.skip(str(error))
+
+
+def test_dm_control_video(opengl, tmp_path, capsys):
+    run = _run_folder(tmp_path / "cartpole", "CartpoleSwingup", "rarl")
+    main(["video", str(run), "--episodes", "2", "--max-steps", "3", *SIZE])
+    assert imageio_ffmpeg.count_frames_and_secs(str(run / "video.mp4"))[0] == 2 * (3 + 1)
+    assert "8 frames at 100 fps" in capsys.readouterr().out
+    with_force, without = _frames(run), _frames(run, adversary=False)
+    assert np.array_equal(with_force[0], without[0])
+    for frame_with, frame_without in zip(with_force[1:], without[1:], strict=True):
+        assert not np.array_equal(_below_text(frame_with), _below_text(frame_without))
+
+
+def test_mujoco_arrow_only_with_force(opengl):
+    """At one state the frame with no force is MuJoCo's plain frame; a force adds the arrow."""
+    env = make_shared_env("CartpoleSwingup")
+    observation, _ = env.reset(seed=0)
+    renderer = video.MujocoFrames(env, 64, 48)
+    renderer.renderer.update_scene(env.data, camera=0)
+    plain = renderer.renderer.render()
+    without = renderer.frame(observation, np.zeros(2), "")
+    pushed = renderer.frame(observation, np.array([env.max_force, 0.0]), "")
+    renderer.close()
+    assert np.array_equal(without, plain)
+    assert not np.array_equal(pushed, plain)
