@@ -1,4 +1,4 @@
-"""Videos of a run's protagonist against its adversary: ``python -m sb3_uacer video RUN_DIR``.
+"""Frames of a protagonist against an adversary, and the video file: ``python -m sb3_uacer video``'s engine.
 
 Each frame shows the task after one control step with the force the adversary applied during that step
 drawn as a red arrow on each pushed body (length proportional to the force, full length at
@@ -11,20 +11,16 @@ bundled ffmpeg, GIF (Pillow) where that is missing: ``pip install "sb3-uacer[vid
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Mapping
-from contextlib import ExitStack
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, Protocol
 
+import mujoco
 import numpy as np
 
-import sb3_uacer.envs  # noqa: F401  (picks MUJOCO_GL before MuJoCo's renderer is first imported)
-from sb3_uacer.envs import AdversarialEnv, perturb
+from sb3_uacer.envs import AdversarialEnv
 from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv
 from sb3_uacer.envs.pendulum import AdversarialPendulumEnv
 from sb3_uacer.envs.temperature import TemperatureEnv
@@ -42,16 +38,6 @@ _OPENGL_HELP = (
 
 class NoOpenGLError(RuntimeError):
     """MuJoCo cannot create an OpenGL context on this machine, so MuJoCo tasks cannot be rendered."""
-
-
-@dataclass(frozen=True)
-class VideoResult:
-    """What ``make_video`` wrote: the file, its frame count and rate, and each episode's return."""
-
-    path: Path
-    n_frames: int
-    fps: float
-    returns: list[float] = field(default_factory=list)
 
 
 class FrameRenderer(Protocol):
@@ -90,8 +76,6 @@ def _with_text(pixels: np.ndarray, text: str) -> np.ndarray:
 
 def check_opengl() -> None:
     """Render one tiny MuJoCo scene, or raise ``NoOpenGLError`` saying why none can be rendered here."""
-    import mujoco
-
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
     renderer = _mujoco_renderer(model, 8, 8)
     data = mujoco.MjData(model)
@@ -103,8 +87,6 @@ def check_opengl() -> None:
 
 def _mujoco_renderer(model: Any, width: int, height: int) -> Any:
     """A ``mujoco.Renderer`` of ``width`` x ``height`` (the offscreen buffer grown to fit), or ``NoOpenGLError``."""
-    import mujoco
-
     backend = os.environ.get("MUJOCO_GL", "")
     if backend.lower() in _DISABLED_GL:
         raise NoOpenGLError(
@@ -130,9 +112,6 @@ class MujocoFrames:
     """
 
     def __init__(self, env: MujocoAdversarialEnv, width: int, height: int) -> None:
-        import mujoco
-
-        self._mujoco = mujoco
         self.env = env
         self.renderer = _mujoco_renderer(env.model, width, height)
         self._body_ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, body) for body in env.bodies]
@@ -146,7 +125,7 @@ class MujocoFrames:
         self._width = 0.012 * extent
 
     def _add_arrows(self, force: np.ndarray) -> None:
-        mujoco, scene, data = self._mujoco, self.renderer.scene, self.env.data
+        scene, data = self.renderer.scene, self.env.data
         scale = self._length / self.env.max_force if self.env.max_force > 0 else 0.0
         for body, (fx, fz) in zip(self._body_ids, force.reshape(-1, 2), strict=True):
             if (fx == 0 and fz == 0) or scene.ngeom >= scene.maxgeom:
@@ -325,161 +304,3 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> t
         path, save_all=True, append_images=rest, duration=1000.0 / fps, loop=0
     )
     return path, count
-
-
-def parse_physics(assignments: Iterable[str]) -> dict[str, float]:
-    """``["mass:torso=5", "friction=0.1"]`` as ``{"mass:torso": 5.0, "friction": 0.1}``."""
-    values: dict[str, float] = {}
-    for assignment in assignments:
-        name, sep, raw = assignment.rpartition("=")
-        try:
-            value = float(raw)
-        except ValueError:
-            value = math.nan
-        if not sep or not name or not math.isfinite(value):
-            raise ValueError(
-                f"--physics expects NAME=NUMBER (e.g. mass:torso=5.0 or friction=0.1), got {assignment!r}"
-            )
-        values[name] = value
-    return values
-
-
-def load_run(run_dir: str | Path, adversary: bool = True) -> tuple[dict[str, Any], Any, Any | None]:
-    """The run's ``config.json``, its final protagonist and, if asked for and trained, its final adversary."""
-    from sb3_uacer.experiment import ALGOS
-
-    run_dir = Path(run_dir)
-    meta_path = run_dir / "config.json"
-    if not meta_path.is_file():
-        raise FileNotFoundError(f"{meta_path} not found: RUN_DIR must be a run folder written by training")
-    meta = json.loads(meta_path.read_text())
-    algo = ALGOS[meta["config"]["algo"]]
-    protagonist_path = run_dir / "protagonist.zip"
-    if not protagonist_path.is_file():
-        raise FileNotFoundError(
-            f"{protagonist_path} not found: the run has not finished (its checkpoint/ holds the latest iteration)"
-        )
-    protagonist = algo.load(protagonist_path, device="cpu")
-    adversary_path = run_dir / "adversary.zip"
-    opponent = algo.load(adversary_path, device="cpu") if adversary and adversary_path.is_file() else None
-    return meta, protagonist, opponent
-
-
-def default_path(run_dir: str | Path, adversary: bool, physics: Mapping[str, float]) -> Path:
-    """``RUN_DIR/video[_no_adversary][_<name>-<value>...].mp4``."""
-    name = "video" + ("" if adversary else "_no_adversary")
-    name += "".join(f"_{key.replace(':', '-')}-{value:g}" for key, value in physics.items())
-    return Path(run_dir) / f"{name}.mp4"
-
-
-def make_video(
-    run_dir: str | Path,
-    out: str | Path | None = None,
-    n_episodes: int = 1,
-    adversary: bool = True,
-    physics: Mapping[str, float] | None = None,
-    seed: int = 0,
-    max_steps: int | None = None,
-    width: int = 640,
-    height: int = 480,
-    fps: float | None = None,
-    deterministic: bool = True,
-) -> VideoResult:
-    """Render the run's final protagonist against its final adversary (``adversary=False``: no force),
-    with the model perturbed by ``physics`` (names as ``sb3_uacer.envs.perturb`` takes them); write ``out``.
-
-    QARL's temperature in the observation is 0, as in evaluation. ``fps`` defaults to the task's control rate.
-    """
-    from sb3_uacer.experiment import task_env
-
-    for name, value, low in (("n_episodes", n_episodes, 1), ("width", width, 1), ("height", height, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    if max_steps is not None and (
-        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
-    ):
-        raise ValueError(f"max_steps must be an integer >= 1 or None, got {max_steps!r}")
-    physics = dict(physics or {})
-    meta, protagonist, opponent = load_run(run_dir, adversary)
-    if adversary and opponent is None:
-        print(f"{run_dir} has no adversary.zip (method {meta['config']['method']!r}): no force is applied")
-    env = task_env(meta["task"], meta["config"])()
-    out = default_path(run_dir, adversary, physics) if out is None else Path(out)
-    label = " ".join(
-        ["no adversary" if opponent is None else "", *(f"{k}={v:g}" for k, v in physics.items())]
-    )
-    returns: list[float] = []
-    with ExitStack() as stack:
-        stack.callback(env.close)
-        stack.enter_context(perturb(env, physics))
-        renderer = frame_renderer(env, width, height)
-        stack.callback(renderer.close)
-        frames = episode_frames(
-            env,
-            protagonist,
-            opponent,
-            renderer,
-            n_episodes,
-            seed,
-            max_steps,
-            deterministic,
-            label.strip(),
-            returns,
-        )
-        fps = float(fps if fps is not None else env.metadata.get("render_fps", 30))
-        path, count = write_video(frames, out, fps)
-    return VideoResult(path, count, fps, returns)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``video`` command's arguments (``python -m sb3_uacer video -h``)."""
-    parser.add_argument("run_dir", type=Path, help="a run folder written by training (config.json, *.zip)")
-    parser.add_argument("--episodes", type=int, default=1, help="episodes, one after the other (default 1)")
-    parser.add_argument(
-        "--out", type=Path, default=None, help="an .mp4 or .gif file (default RUN_DIR/video*.mp4)"
-    )
-    parser.add_argument("--no-adversary", action="store_true", help="no force: the protagonist alone")
-    parser.add_argument(
-        "--physics",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="perturb the model, e.g. the robustness grid's axes (repeatable; see the run's task grid)",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
-    parser.add_argument("--max-steps", type=int, default=None, help="end each episode after this many steps")
-    parser.add_argument("--width", type=int, default=640)
-    parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--fps", type=float, default=None, help="default: the task's control rate")
-    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the means")
-
-
-def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> VideoResult:
-    """Run the ``video`` command; bad arguments and missing OpenGL end the program with a clear message."""
-    try:
-        result = make_video(
-            args.run_dir,
-            args.out,
-            args.episodes,
-            not args.no_adversary,
-            parse_physics(args.physics),
-            args.seed,
-            args.max_steps,
-            args.width,
-            args.height,
-            args.fps,
-            not args.stochastic,
-        )
-    except NoOpenGLError as error:
-        parser.exit(1, f"error: {error}\n")
-    except (ValueError, FileNotFoundError) as error:
-        parser.exit(2, f"error: {error}\n")
-    returns = ", ".join(f"{value:.1f}" for value in result.returns)
-    print(f"wrote {result.path}: {result.n_frames} frames at {result.fps:g} fps; episode returns {returns}")
-    return result
-
-
-def main(argv: list[str] | None = None) -> VideoResult:
-    parser = argparse.ArgumentParser(prog="python -m sb3_uacer video", description=__doc__)
-    add_arguments(parser)
-    return run(parser.parse_args(argv), parser)

@@ -10,10 +10,10 @@ import torch as th
 import yaml
 from PIL import Image
 
-from sb3_uacer import experiment
+from sb3_uacer import experiment, video
 from sb3_uacer.__main__ import main
 from sb3_uacer.envs import make_shared_env, perturb
-from sb3_uacer.evaluation import video
+from sb3_uacer.evaluation import video as rendering
 
 SIZE = ("--width", "64", "--height", "48")
 TINY = {"learning_starts": 10, "batch_size": 8, "policy_kwargs": {"net_arch": [8], "n_critics": 2}}
@@ -49,8 +49,8 @@ def _frames(
     meta, protagonist, opponent = video.load_run(run, adversary)
     env = experiment.task_env(meta["task"], meta["config"])()
     with perturb(env, physics or {}):
-        renderer = video.frame_renderer(env, *size)
-        frames = list(video.episode_frames(env, protagonist, opponent, renderer, 1, 0, steps))
+        renderer = rendering.frame_renderer(env, *size)
+        frames = list(rendering.episode_frames(env, protagonist, opponent, renderer, 1, 0, steps))
     renderer.close()
     return frames
 
@@ -62,7 +62,7 @@ def _below_text(frame: np.ndarray) -> np.ndarray:
 
 def _red(frame: np.ndarray) -> np.ndarray:
     """Where the frame has the arrow's colour."""
-    return (np.abs(frame.astype(int) - video.ARROW_RGB).max(axis=-1) < 10).nonzero()
+    return (np.abs(frame.astype(int) - rendering.ARROW_RGB).max(axis=-1) < 10).nonzero()
 
 
 def test_pendulum_mp4_has_one_frame_per_step_and_reset(pendulum_run, tmp_path, capsys):
@@ -88,7 +88,7 @@ def test_pendulum_force_on_vs_off(pendulum_run, tmp_path):
 def test_pendulum_arrow_points_along_the_torque(torque, side):
     """Upright (theta = 0) a positive torque turns the pendulum counter-clockwise: its arrow points left."""
     env = make_shared_env("Pendulum")
-    renderer = video.PendulumFrames(env, 200, 200)
+    renderer = rendering.PendulumFrames(env, 200, 200)
     upright = np.array([1.0, 0.0, 0.0], dtype=np.float32)
     assert len(_red(renderer.frame(upright, np.zeros(1), ""))[0]) == 0
     _, columns = _red(renderer.frame(upright, np.array([torque]), ""))
@@ -109,7 +109,7 @@ def test_physics_perturbation_changes_the_pendulum(pendulum_run, capsys):
 
 
 def test_gif_without_ffmpeg(pendulum_run, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(video, "_ffmpeg_available", lambda: False)
+    monkeypatch.setattr(rendering, "_ffmpeg_available", lambda: False)
     main(
         [
             "video",
@@ -172,8 +172,8 @@ def test_no_opengl_is_reported(tmp_path, monkeypatch, capsys):
 @pytest.fixture(scope="module")
 def opengl() -> None:
     try:
-        video.check_opengl()
-    except video.NoOpenGLError as error:
+        rendering.check_opengl()
+    except rendering.NoOpenGLError as error:
         pytest.skip(str(error))
 
 
@@ -192,7 +192,7 @@ def test_mujoco_arrow_only_with_force(opengl):
     """At one state the frame with no force is MuJoCo's plain frame; a force adds the arrow."""
     env = make_shared_env("CartpoleSwingup")
     observation, _ = env.reset(seed=0)
-    renderer = video.MujocoFrames(env, 64, 48)
+    renderer = rendering.MujocoFrames(env, 64, 48)
     renderer.renderer.update_scene(env.data, camera=0)
     plain = renderer.renderer.render()
     without = renderer.frame(observation, np.zeros(2), "")
