@@ -1,4 +1,4 @@
-"""``python -m sb3_uacer``: the quick-start job, and the ``train`` / ``worst-case`` / ``report`` / ``sweep`` commands.
+"""``python -m sb3_uacer``: the quick-start job, and the ``train`` / ``worst-case`` / ``report`` / ``sweep`` / ``video`` commands.
 
 With no command (or only the options below) it trains UACER on QARL on the cheap adversarial Pendulum,
 runs the robustness evaluation and writes the report; ``python -m sb3_uacer COMMAND -h`` describes each
@@ -19,7 +19,7 @@ from typing import Any
 import torch as th
 import yaml
 
-from sb3_uacer import experiment, report, sweep
+from sb3_uacer import experiment, report, sweep, video
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import worst_case
 
@@ -209,6 +209,11 @@ def _report_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _video_command(args: argparse.Namespace) -> int:
+    video.run_command(args)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``python -m sb3_uacer``: the quick-start options and one sub-parser per command."""
     parser = argparse.ArgumentParser(prog="python -m sb3_uacer", description=__doc__)
@@ -258,6 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
         sweep.__doc__,
         sweep.run_command,
         sweep.add_arguments,
+    )
+    command(
+        "video",
+        "render a run's protagonist against its adversary to MP4 (or GIF)",
+        video.__doc__,
+        _video_command,
+        video.add_arguments,
     )
     return parser
 

@@ -1,7 +1,16 @@
 """``python -m sb3_uacer video RUN_DIR``: a video of a run's final protagonist against its final adversary.
 
-The frames and the file are ``sb3_uacer.evaluation.video``'s; this module reads the run folder that
-``sb3_uacer.experiment`` writes (``config.json``, ``protagonist.zip``, ``adversary.zip``) and rebuilds its env.
+Each frame shows the task after one control step, the force the adversary applied during that step as
+a red arrow on each pushed body (its length proportional to the force, full length at the task's
+max_force), and the step and the protagonist's return so far in the top-left corner. Actions are the
+policies' means (--stochastic samples them); QARL's temperature in the observation is 0, as in
+evaluation. --no-adversary switches the force off; --physics NAME=VALUE sets a physics parameter (as
+sb3_uacer.envs.perturb takes it; the robustness grid's axes are listed below).
+
+MuJoCo tasks are drawn by MuJoCo's renderer, headless through EGL or OSMesa as sb3_uacer.envs picks
+(MUJOCO_GL): without either the command says so and exits with status 1. Pendulum is drawn with Pillow
+and needs no OpenGL. The MP4 is written by imageio-ffmpeg's ffmpeg; without imageio-ffmpeg, a GIF
+(pip install "sb3-uacer[video]" has both). The frames and the file: sb3_uacer.evaluation.video.
 """
 
 from __future__ import annotations
@@ -17,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 from sb3_uacer.envs import ROBUSTNESS_GRIDS, perturb
-from sb3_uacer.evaluation import video as rendering
 from sb3_uacer.evaluation.video import NoOpenGLError, episode_frames, frame_renderer, write_video
 from sb3_uacer.experiment import ALGOS, task_env
 
@@ -155,10 +163,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--fps", type=float, default=None, help="default: the task's control rate")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the means")
+    parser.set_defaults(parser=parser)
 
 
-def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> VideoResult:
+def run_command(args: argparse.Namespace) -> VideoResult:
     """Run the ``video`` command; bad arguments and missing OpenGL end the program with a clear message."""
+    parser = args.parser
     try:
         result = make_video(
             args.run_dir,
@@ -185,8 +195,8 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> VideoResul
 def main(argv: list[str] | None = None) -> VideoResult:
     parser = argparse.ArgumentParser(
         prog="python -m sb3_uacer video",
-        description="A video of a run's final protagonist against its final adversary (or with no force, or "
-        "on a perturbed model). " + rendering.__doc__.split("\n", 2)[2].replace("``", ""),
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_arguments(parser)
-    return run(parser.parse_args(argv), parser)
+    return run_command(parser.parse_args(argv))
