@@ -158,15 +158,39 @@ def test_missing_run_files(tmp_path, capsys):
     assert f"{tmp_path / 'config.json'} not found: RUN_DIR must be a run folder" in capsys.readouterr().err
 
 
-def test_no_opengl_is_reported(tmp_path, monkeypatch, capsys):
-    """A MuJoCo run with rendering switched off (no EGL or OSMesa library) exits saying so."""
-    run = _run_folder(tmp_path / "cartpole", "CartpoleSwingup", "sac")
+@pytest.fixture(scope="module")
+def cartpole_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _run_folder(tmp_path_factory.mktemp("video") / "cartpole", "CartpoleSwingup", "rarl")
+
+
+def test_no_opengl_is_reported(cartpole_run, monkeypatch, capsys):
+    """A MuJoCo run where MuJoCo loaded no OpenGL backend (MUJOCO_GL=disable: no EGL or OSMesa) exits saying so."""
     monkeypatch.setenv("MUJOCO_GL", "disable")
+    monkeypatch.delattr(rendering.mujoco, "GLContext")  # what `import mujoco` leaves under MUJOCO_GL=disable
     with pytest.raises(SystemExit) as exit_info:
-        main(["video", str(run), *SIZE])
+        main(["video", str(cartpole_run), *SIZE])
     assert exit_info.value.code == 1
     error = capsys.readouterr().err
-    assert "error: no OpenGL backend: MUJOCO_GL='disable'" in error and "MUJOCO_GL=osmesa" in error
+    assert "error: no OpenGL backend: MuJoCo loaded none (MUJOCO_GL='disable'" in error
+    assert "MUJOCO_GL=osmesa" in error
+
+
+def test_context_failure_names_the_backend_mujoco_loaded(monkeypatch):
+    """MuJoCo reads MUJOCO_GL once, at import: a variable set later is named as not in effect."""
+
+    def no_context(*args, **kwargs):
+        raise rendering.mujoco.FatalError("gladLoadGL error")
+
+    monkeypatch.setattr(rendering, "_loaded_backend", lambda: "glfw")
+    monkeypatch.setattr(rendering.mujoco, "Renderer", no_context)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    with pytest.raises(rendering.NoOpenGLError) as error:
+        rendering.check_opengl()
+    assert str(error.value).startswith(
+        "MuJoCo could not create an OpenGL context with its glfw backend (MUJOCO_GL is 'egl', but MuJoCo was "
+        "imported before it was set: import sb3_uacer before mujoco, or set MUJOCO_GL before Python starts): "
+        "FatalError: gladLoadGL error; MuJoCo renders through OpenGL"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -177,12 +201,12 @@ def opengl() -> None:
         pytest.skip(str(error))
 
 
-def test_dm_control_video(opengl, tmp_path, capsys):
-    run = _run_folder(tmp_path / "cartpole", "CartpoleSwingup", "rarl")
-    main(["video", str(run), "--episodes", "2", "--max-steps", "3", *SIZE])
-    assert imageio_ffmpeg.count_frames_and_secs(str(run / "video.mp4"))[0] == 2 * (3 + 1)
+def test_dm_control_video(opengl, cartpole_run, capsys):
+    main(["video", str(cartpole_run), "--episodes", "2", "--max-steps", "3", *SIZE])
+    assert imageio_ffmpeg.count_frames_and_secs(str(cartpole_run / "video.mp4"))[0] == 2 * (3 + 1)
     assert "8 frames at 100 fps" in capsys.readouterr().out
-    with_force, without = _frames(run), _frames(run, adversary=False)
+    with_force = _frames(cartpole_run, steps=2, size=(64, 48))
+    without = _frames(cartpole_run, adversary=False, steps=2, size=(64, 48))
     assert np.array_equal(with_force[0], without[0])
     for frame_with, frame_without in zip(with_force[1:], without[1:], strict=True):
         assert not np.array_equal(_below_text(frame_with), _below_text(frame_without))

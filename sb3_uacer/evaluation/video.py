@@ -29,7 +29,6 @@ ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
 ARROW_RGB = (230, 26, 26)
 ARROW_LENGTH = 0.3
 """The arrow of a force of ``max_force`` in one component, as a fraction of the model's extent (MuJoCo)."""
-_DISABLED_GL = ("disable", "disabled", "off", "false", "0")
 _OPENGL_HELP = (
     "MuJoCo renders through OpenGL: install EGL (a GPU driver, or Mesa's libegl1 and libgl1-mesa-dri) or "
     "OSMesa (libosmesa6), and set MUJOCO_GL=egl or MUJOCO_GL=osmesa before Python starts"
@@ -85,13 +84,26 @@ def check_opengl() -> None:
     renderer.close()
 
 
+def _loaded_backend() -> str:
+    """The OpenGL backend MuJoCo loaded (``egl``, ``osmesa``, ``glfw``; ``disable``): it reads ``MUJOCO_GL`` once,
+    when it is first imported."""
+    context = getattr(mujoco, "GLContext", None)
+    return "disable" if context is None else context.__module__.rpartition(".")[2]
+
+
 def _mujoco_renderer(model: Any, width: int, height: int) -> Any:
     """A ``mujoco.Renderer`` of ``width`` x ``height`` (the offscreen buffer grown to fit), or ``NoOpenGLError``."""
-    backend = os.environ.get("MUJOCO_GL", "")
-    if backend.lower() in _DISABLED_GL:
+    backend, requested = _loaded_backend(), os.environ.get("MUJOCO_GL", "")
+    if backend == "disable":
         raise NoOpenGLError(
-            f"no OpenGL backend: MUJOCO_GL={backend!r} (sb3_uacer.envs sets 'disable' on a headless "
-            f"machine with neither libEGL nor libOSMesa); {_OPENGL_HELP}"
+            f"no OpenGL backend: MuJoCo loaded none (MUJOCO_GL={requested!r}; sb3_uacer.envs sets 'disable' on a "
+            f"headless machine with neither libEGL nor libOSMesa); {_OPENGL_HELP}"
+        )
+    late = ""
+    if requested and requested.lower() != backend:
+        late = (
+            f" (MUJOCO_GL is {requested!r}, but MuJoCo was imported before it was set: import sb3_uacer before "
+            "mujoco, or set MUJOCO_GL before Python starts)"
         )
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
@@ -99,7 +111,7 @@ def _mujoco_renderer(model: Any, width: int, height: int) -> Any:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as error:  # each backend fails in its own way (ImportError, FatalError, EGL errors)
         raise NoOpenGLError(
-            f"MuJoCo could not create an OpenGL context (MUJOCO_GL={backend or 'unset: glfw'}): "
+            f"MuJoCo could not create an OpenGL context with its {backend} backend{late}: "
             f"{type(error).__name__}: {error}; {_OPENGL_HELP}"
         ) from error
 
