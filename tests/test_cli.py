@@ -16,7 +16,7 @@ def test_help_lists_the_commands(capsys) -> None:
         main(["-h"])
     assert stopped.value.code == 0
     out = capsys.readouterr().out
-    for command in ("train", "worst-case", "report", "sweep"):
+    for command in ("train", "worst-case", "report", "sweep", "video"):
         assert f"    {command} " in out
 
 
@@ -25,7 +25,7 @@ def test_an_unknown_command_says_so(capsys) -> None:
         main(["trian", "--config", "x.yml"])
     assert stopped.value.code == 2
     assert (
-        "invalid choice: 'trian' (choose from 'train', 'worst-case', 'report', 'sweep')"
+        "invalid choice: 'trian' (choose from 'train', 'worst-case', 'report', 'sweep', 'video')"
         in capsys.readouterr().err
     )
 
