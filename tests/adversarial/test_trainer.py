@@ -340,3 +340,60 @@ def test_any_sb3_off_policy_model_on_either_side() -> None:
     AdversarialTrainer(protagonist, adversary, n_iterations=2, episodes_per_agent=1).learn()
     assert protagonist.num_timesteps == adversary.num_timesteps == 2 * HORIZON
     assert adversary.replay_buffer.size() == 2 * HORIZON
+
+
+class PhaseLog(BaseCallback):
+    """Appends its agent's name to a shared log at the start of each of its phases."""
+
+    def __init__(self, agent: str, log: list[str]) -> None:
+        super().__init__()
+        self.agent, self.log = agent, log
+
+    def _on_training_start(self) -> None:
+        self.log.append(self.agent)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("adversary_first", [True, False])
+def test_adversary_first_orders_the_phases(adversary_first: bool) -> None:
+    protagonist, adversary = models(learning_starts=10**6)
+    log: list[str] = []
+    AdversarialTrainer(
+        protagonist,
+        adversary,
+        n_iterations=2,
+        episodes_per_agent=1,
+        adversary_first=adversary_first,
+        protagonist_callback=PhaseLog("protagonist", log),
+        adversary_callback=PhaseLog("adversary", log),
+    ).learn()
+    first, second = ("adversary", "protagonist") if adversary_first else ("protagonist", "adversary")
+    assert log == [first, second, first, second]
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_the_frozen_opponent_acts_as_deterministic_opponent_says(deterministic: bool) -> None:
+    protagonist, adversary = models(learning_starts=10)  # after 10 steps both act with predict()
+    log: list[str] = []
+    asked: dict[str, set[bool]] = {"protagonist": set(), "adversary": set()}
+    for agent, model in (("protagonist", protagonist), ("adversary", adversary)):
+        predict = model.predict
+
+        def recording(obs, state=None, episode_start=None, deterministic=False, agent=agent, predict=predict):
+            if log and log[-1] != agent:  # asked while the other agent learns: as the frozen opponent
+                asked[agent].add(deterministic)
+            return predict(obs, state, episode_start, deterministic)
+
+        model.predict = recording
+    AdversarialTrainer(
+        protagonist,
+        adversary,
+        n_iterations=2,
+        episodes_per_agent=1,
+        deterministic_opponent=deterministic,
+        protagonist_callback=PhaseLog("protagonist", log),
+        adversary_callback=PhaseLog("adversary", log),
+    ).learn()
+    assert asked == {"protagonist": {deterministic}, "adversary": {deterministic}}

@@ -8,7 +8,6 @@ import pytest
 from sb3_uacer.envs import (
     ROBUSTNESS_GRIDS,
     TASKS,
-    AdversaryView,
     ProtagonistView,
     make_shared_env,
     perturb,
@@ -99,13 +98,19 @@ def test_views_and_the_gymnasium_mujoco_tasks_are_perturbed_too(model_snapshot):
 
 
 def test_pendulum_mass_and_length_enter_the_dynamics_as_written():
-    view = AdversaryView("Pendulum")
+    """Both torques (protagonist u = 1.5, adversary d = 0.8 x max force 0.5) act through 3 / (m l^2)."""
+    view = ProtagonistView("Pendulum", opponent=lambda observation: np.array([0.8], dtype=np.float32))
     cos, sin, thdot = view.reset(seed=1)[0].astype(np.float64)
     th = np.arctan2(sin, cos)
     with perturb(view, {"mass": 2.0, "length": 0.5, "gravity": 9.0}):
-        observation = view.step(np.zeros(1))[0]
-    new_thdot = thdot + (3 * 9.0 / (2 * 0.5) * np.sin(th) + 3.0 / (2.0 * 0.5**2) * 0.0) * 0.05
+        observation, reward, *_ = view.step(np.array([1.5], dtype=np.float32))
+    torque = 1.5 + 0.8 * 0.5
+    new_thdot = thdot + (3 * 9.0 / (2 * 0.5) * np.sin(th) + 3.0 / (2.0 * 0.5**2) * torque) * 0.05
     np.testing.assert_allclose(observation[2], new_thdot, rtol=1e-5)
+    new_th = th + new_thdot * 0.05
+    np.testing.assert_allclose(observation[:2], [np.cos(new_th), np.sin(new_th)], rtol=1e-5, atol=1e-6)
+    angle = (th + np.pi) % (2 * np.pi) - np.pi
+    assert reward == pytest.approx(-(angle**2 + 0.1 * thdot**2 + 0.001 * 1.5**2), rel=1e-5)  # u's cost only
     assert view.shared_env.physics_parameter("mass").get() == 1.0  # restored
 
 

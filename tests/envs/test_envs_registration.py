@@ -1,5 +1,6 @@
 """Registered ids, their defaults and overrides, cheap registration, headless rendering."""
 
+import importlib
 import os
 import subprocess
 import sys
@@ -97,12 +98,26 @@ def test_headless_gl_backend_choice(monkeypatch, environ, libraries, expected):
     assert os.environ.get("MUJOCO_GL") == expected
 
 
-def _frame_or_skip(env: gym.Env) -> np.ndarray:
-    env.reset(seed=0)
+def _require_opengl() -> None:
+    """Skip unless the OpenGL backend that MuJoCo renderers will use can make a context here.
+
+    Only this probe may skip: an error of the env's own rendering afterwards fails the test.
+    """
+    backend = os.environ.get("MUJOCO_GL", "glfw")
+    if backend == "disable":  # select_headless_gl found neither EGL nor OSMesa
+        pytest.skip("no OpenGL library (EGL or OSMesa) on this machine")
     try:
-        return env.render()
-    except Exception as error:  # no OpenGL (EGL/OSMesa) or no pygame on this machine
-        pytest.skip(f"rendering unavailable here: {error}")
+        context = importlib.import_module(f"mujoco.{backend}").GLContext(16, 16)
+        context.make_current()
+        context.free()
+    except Exception as error:  # the library is missing or makes no context (no device, no display)
+        pytest.skip(f"no working OpenGL backend (MUJOCO_GL={backend!r}): {error!r}")
+
+
+def _frame(env: gym.Env) -> np.ndarray:
+    _require_opengl()
+    env.reset(seed=0)
+    return env.render()
 
 
 @pytest.mark.parametrize(
@@ -111,5 +126,5 @@ def _frame_or_skip(env: gym.Env) -> np.ndarray:
 def test_rgb_array_frames(name, shape):
     kwargs = {"render_kwargs": {"height": 48, "width": 64}} if name == "CartpoleSwingupSparse" else {}
     view = gym.make(view_id(name, "Protagonist"), render_mode="rgb_array", **kwargs)
-    frame = _frame_or_skip(view)
+    frame = _frame(view)
     assert frame.shape == shape and frame.dtype == np.uint8 and frame.any()

@@ -1,9 +1,12 @@
 """Worst-case adversary evaluation: the protagonist stays frozen, the adversary trains M x E episodes."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_uacer.envs import ProtagonistView
 from sb3_uacer.evaluation.worst_case import (
@@ -61,6 +64,16 @@ def test_evaluation_against_an_adversary_uses_its_forces() -> None:
     assert free == again  # seeded: the same episodes
     assert pushed.mean_return != free.mean_return
     assert free.to_dict() == {"mean_return": free.mean_return, "std_return": free.std_return, "n_episodes": 3}
+
+
+def test_no_adversary_is_sb3s_evaluate_policy_on_the_plain_task() -> None:
+    protagonist = tiny_protagonist()
+    protagonist.learn(300)  # a policy whose actions vary with the state
+    result = evaluate_against(protagonist, "Pendulum", None, n_episodes=3, seed=4)
+    env = Monitor(gym.make("Pendulum-v1"))
+    env.reset(seed=4)
+    mean, std = evaluate_policy(protagonist, env, n_eval_episodes=3, deterministic=True)
+    assert (result.mean_return, result.std_return) == (mean, std)
 
 
 def test_bad_input() -> None:

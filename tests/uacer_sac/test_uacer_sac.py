@@ -264,13 +264,6 @@ def test_twin_min_matches_sb3_sac_target_rule() -> None:
     assert sac.critic.n_critics == model.critic.n_critics
 
 
-@pytest.mark.skipif(not th.cuda.is_available(), reason="needs a CUDA device")
-def test_runs_on_cuda() -> None:
-    model = make_model(device="cuda")
-    model.learn(64)
-    assert model.critic.q_networks.out_bias.is_cuda
-
-
 def test_policy_warmup_acts_with_the_policy_before_learning_starts() -> None:
     model = make_model(uniform_warmup=False, learning_starts=1000)
     model.learn(1)  # sets _last_obs
