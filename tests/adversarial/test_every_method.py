@@ -1,7 +1,7 @@
 """Every method with SB3 SAC agents and with UACERSAC agents, through one trainer and one switch (``algo``).
 
 Each combination trains 3 iterations straight, and 2 iterations + checkpoint + load + 1 iteration: the
-two must end bit for bit equal (parameters and replay buffers), on the cheap adversarial task.
+two must end bit for bit equal (parameters and whole replay buffers), on the cheap adversarial task.
 """
 
 from pathlib import Path
@@ -47,8 +47,10 @@ def assert_same(a: AdversarialTrainer, b: AdversarialTrainer) -> None:
         assert model.num_timesteps == other.num_timesteps
         for p, q in zip(model.policy.state_dict().values(), other.policy.state_dict().values(), strict=True):
             assert th.equal(p, q), agent
-        size = model.replay_buffer.size()
-        np.testing.assert_array_equal(model.replay_buffer.actions[:size], other.replay_buffer.actions[:size])
+        buffer, other_buffer = model.replay_buffer, other.replay_buffer
+        assert (buffer.pos, buffer.full) == (other_buffer.pos, other_buffer.full)
+        for field in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+            np.testing.assert_array_equal(getattr(buffer, field), getattr(other_buffer, field), err_msg=field)
 
 
 def test_every_method_is_covered() -> None:
