@@ -40,6 +40,17 @@ from sb3_uacer.experiment import build_trainer, load_config, task_env
 CONFIG = "zoo_configs/adversarial/qarl_uacer.yml"
 TASK = "WalkerRun"
 MB = 1e6
+NOTES = """Notes:
+
+- Targets: under 5 MB per agent at iteration 1 (0.59 MB) and under 1 GB per agent over 200 iterations
+  (~0.12 GB). A segment holds exactly the iteration's rows (2,500 x (2 x 25 + 6 + 3) float32 = 590 kB for
+  the protagonist); the manifest grows by one line per segment (~20 kB at iteration 200).
+- The models here are untrained: Adam creates its two moment tensors per parameter at the first step,
+  so their zips hold 6.2 MB; a trained agent's holds ~13 MB. Written whole at every checkpoint, as before, they are now
+  most of what a checkpoint writes (200 x 2 x ~13 MB ~ 5 GB per paper run, of which one copy stays).
+- The pickle's seconds vary with the page cache and the other work on this shared 2-core machine;
+  the bytes do not.
+"""
 
 
 def _files(path: Path) -> dict[Path, int]:
@@ -213,6 +224,7 @@ def markdown(result: dict[str, Any], command: str) -> str:
         f"checkpoint took {result['load_s']:.1f} s; its replay buffers equal the in-memory ones bit for bit: "
         f"{result['identical']}.",
         "",
+        NOTES,
     ]
     return "\n".join(lines)
 
