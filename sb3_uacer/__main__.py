@@ -180,6 +180,20 @@ def _add_worst_case_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes-per-iteration", type=int, default=5)
     parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument(
+        "--adversary",
+        choices=["paper", "run"],
+        default="paper",
+        help="paper: one plain SAC attacker with the paper's shared settings for every method (default); "
+        "run: a fresh agent with the run's own adversary settings (comparable within one method only)",
+    )
+    parser.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="evaluate with the policies' means (default: sample, as the reference evaluation)",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the run's seed)")
+    parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
     _threads_argument(parser)
 
 
@@ -187,15 +201,23 @@ def _worst_case_command(args: argparse.Namespace) -> int:
     th.set_num_threads(args.threads)
     meta = json.loads((args.run_dir / "config.json").read_text())
     config = meta["config"]
-    protagonist = experiment.ALGOS[config["algo"]].load(args.run_dir / "protagonist.zip")
+    protagonist = experiment.ALGOS[config["algo"]].load(args.run_dir / "protagonist.zip", device=args.device)
+    seed = meta["seed"] if args.seed is None else args.seed
+    make_adversary, attacker = None, None
+    if args.adversary == "run":
+        make_adversary = experiment.worst_case_adversary(config, seed, args.device)
+        attacker = (experiment.algo_path(config), config["adversary"])
     result, _ = worst_case.worst_case_evaluation(
         protagonist,
         experiment.task_env(meta["task"], config),
         args.n_iterations,
         args.episodes_per_iteration,
         args.eval_episodes,
-        make_adversary=experiment.worst_case_adversary(config, meta["seed"]),
-        seed=meta["seed"],
+        make_adversary=make_adversary,
+        seed=seed,
+        deterministic=args.deterministic,
+        device=args.device,
+        attacker=attacker,
     )
     (args.run_dir / "worst_case.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")
     print(
@@ -245,8 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     command(
         "worst-case",
         "train a fresh adversary against a run's protagonist and report its return",
-        f"{worst_case.__doc__}\nThe adversary is a fresh agent with the run's adversary settings "
-        "(experiment.worst_case_adversary).",
+        f"{worst_case.__doc__}\nThe protocol is written with the result (worst_case.json).",
         _worst_case_command,
         _add_worst_case_arguments,
     )

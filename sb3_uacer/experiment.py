@@ -9,7 +9,7 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     episodes_per_agent: 5
     protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs as a mapping)
     adversary: {...}
-    evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}
+    evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}   # protocol: physical | reference
 
 A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was used), ``command.txt``,
 ``robustness.npz``, ``checkpoint/`` (every iteration), ``logs/`` (csv and tensorboard per agent) and the
@@ -38,6 +38,7 @@ from sb3_uacer.adversarial.methods import AgentName
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import (
+    PROTOCOLS,
     TASKS,
     AdversarialEnv,
     AdversaryView,
@@ -68,6 +69,7 @@ EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "every_iterations": int,
     "n_eval_episodes": int,
     "deterministic": bool,
+    "protocol": str,
 }
 DEFAULTS: dict[str, Any] = {
     "method_kwargs": {},
@@ -182,6 +184,12 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
         raise ConfigError(f"{where}: missing key 'method'; allowed: {', '.join(sorted(METHODS))}")
     _check_types(where, entry, KEYS)
     _check_types(f"{where} evaluation", entry["evaluation"], EVALUATION_KEYS)
+    protocol = entry["evaluation"].get("protocol", "physical")
+    if protocol not in PROTOCOLS:
+        raise ConfigError(
+            f"{where} evaluation: protocol must be one of {', '.join(PROTOCOLS)} "
+            f"(see sb3_uacer.envs.perturb), got {protocol!r}"
+        )
     if entry["method"] not in METHODS:
         raise ConfigError(
             f"{where}: unknown method {entry['method']!r}; allowed: {', '.join(sorted(METHODS))}"
@@ -233,8 +241,18 @@ def agent_policy(
     return policy, {**settings, "policy_kwargs": policy_kwargs}
 
 
-def worst_case_adversary(config: dict[str, Any], seed: int) -> Callable[[AdversaryView], Any]:
-    """A factory of the worst-case adversary of a run: a fresh agent with the run's adversary settings.
+def algo_path(config: dict[str, Any]) -> str:
+    """The ``module:qualname`` of the run's algorithm class."""
+    algo = ALGOS[config["algo"]]
+    return f"{algo.__module__}:{algo.__qualname__}"
+
+
+def worst_case_adversary(
+    config: dict[str, Any], seed: int, device: str = "auto"
+) -> Callable[[AdversaryView], Any]:
+    """The ``run`` worst-case attacker (the command's ``--adversary run``): a fresh agent with the run's
+    adversary settings, so it differs between methods; the default attacker is the same for all
+    (``sb3_uacer.evaluation.worst_case.default_adversary``).
 
     Its entropy temperature is learned as the protagonist's is (QARL's per-episode temperature is part
     of QARL's training, not of the worst case, where the appended temperature is 0).
@@ -246,7 +264,7 @@ def worst_case_adversary(config: dict[str, Any], seed: int) -> Callable[[Adversa
 
     def make(env: AdversaryView) -> Any:
         policy, kwargs = agent_policy(algo, AdversarialMethod, "adversary", settings)
-        return algo(policy, env, seed=seed + 20_000, **kwargs)
+        return algo(policy, env, seed=seed + 20_000, device=device, **kwargs)
 
     return make
 

@@ -20,7 +20,10 @@ def run_command(args: argparse.Namespace) -> Report:
     if not args.runs_dir.is_dir():
         args.parser.error(f"RUNS_DIR {args.runs_dir} is not a folder")
     out_dir = args.out_dir or args.runs_dir / "report"
-    result = report(args.runs_dir, out_dir, methods=args.methods)
+    try:
+        result = report(args.runs_dir, out_dir, methods=args.methods)
+    except ValueError as error:  # results of different protocols: say which, without a traceback
+        args.parser.exit(2, f"error: {error}\n")
     for note in result.notes:
         print(f"note: {note}")
     print(f"wrote {len(result.files)} files to {out_dir} (start with {out_dir / 'report.md'})")

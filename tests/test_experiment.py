@@ -12,6 +12,7 @@ from sb3_uacer.adversarial import MixedNEActor, PreconditionedSGLD
 from sb3_uacer.common.aggregation import make_aggregation
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import load_robustness_record
+from sb3_uacer.evaluation.worst_case import PAPER_ADVERSARY
 
 CONFIGS = sorted(p for p in Path("zoo_configs/adversarial").glob("*.yml") if not p.stem.startswith("study"))
 TINY = [
@@ -59,7 +60,22 @@ def test_train_resume_worst_case_and_report(tmp_path: Path) -> None:
     assert (run / "logs" / "protagonist" / "progress.csv").is_file()
 
     cli("worst-case", str(run), "-M", "1", "--episodes-per-iteration", "1", "--eval-episodes", "2")
-    assert json.loads((run / "worst_case.json").read_text())["n_episodes"] == 2
+    written = json.loads((run / "worst_case.json").read_text())
+    assert written["n_episodes"] == 2
+    assert written["protocol"] == {
+        "attacker": "sb3_uacer.uacer_sac.uacer_sac:UACERSAC",
+        "attacker_settings": json.loads(json.dumps(PAPER_ADVERSARY)),
+        "n_iterations": 1,
+        "episodes_per_iteration": 1,
+        "n_eval_episodes": 2,
+        "deterministic": False,
+        "seed": 1,
+    }
+    cli("worst-case", str(run), "-M", "1", "--episodes-per-iteration", "1", "--eval-episodes", "2",
+        "--adversary", "run", "--deterministic", "--seed", "7", "--device", "cpu")  # fmt: skip
+    protocol = json.loads((run / "worst_case.json").read_text())["protocol"]
+    assert protocol["attacker"] == "sb3_uacer.uacer_sac.uacer_sac:UACERSAC" and protocol["seed"] == 7
+    assert protocol["attacker_settings"] == meta["config"]["adversary"] and protocol["deterministic"] is True
     cli("report", str(logs), "-o", str(tmp_path / "report"))
     assert (tmp_path / "report" / "stability.md").is_file()
     assert (tmp_path / "report" / "heatmaps_Pendulum.png").stat().st_size > 0

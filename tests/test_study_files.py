@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from sb3_uacer import experiment
 from sb3_uacer.sweep import load_study
 
 STUDIES = {
@@ -29,8 +30,15 @@ def test_each_study_file_expands_to_configs_x_tasks_x_seeds(path: str) -> None:
 def test_the_paper_study_runs_at_the_paper_budget() -> None:
     study = load_study("benchmarks/study_paper.yml")
     assert {run.n_iterations for run in study.runs} == {200}
-    bf16 = ("protagonist.precision:bf16", "adversary.precision:bf16")
-    assert all(tuple(run.params) == bf16 for run in study.runs)  # the only change of the configs
+    expected = ("protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference")
+    assert all(tuple(run.params) == expected for run in study.runs)  # the only changes of the configs
     methods = {Path(run.config).stem for run in study.runs}
     for method in ("sac", "rarl", "qarl", "mixedne_ld", "cat"):
         assert {method, f"{method}_uacer"} <= methods
+
+
+@pytest.mark.parametrize("path", ["benchmarks/study_paper.yml", "benchmarks/study_paper_k.yml"])
+def test_the_paper_studies_sweep_robustness_with_the_reference_perturbation_protocol(path: str) -> None:
+    run = load_study(path).runs[0]
+    config = experiment.load_config(run.config, run.task, list(run.params))
+    assert config["evaluation"]["protocol"] == "reference"

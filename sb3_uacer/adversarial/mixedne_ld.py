@@ -183,9 +183,10 @@ class MixedNEActor(Actor):
 
     def adversary_loss(self, obs: PyTorchObs, q_function: QFunction) -> tuple[th.Tensor, th.Tensor]:
         """``mean(alpha_omega log pi_omega + Q(s, a_mix))`` on fresh samples of both actors, and log pi_omega."""
-        action, _ = super().action_log_prob(obs)
+        with th.no_grad():  # the protagonist's part is held fixed
+            action, _ = super().action_log_prob(obs)
         adversary_action, adversary_log_prob = self.adversary.action_log_prob(obs)
-        q_value = q_function(obs, self._mix(action.detach(), adversary_action))
+        q_value = q_function(obs, self._mix(action, adversary_action))
         alpha = self.log_adversary_ent_coef.detach().exp()
         return (alpha * adversary_log_prob + q_value).mean(), adversary_log_prob
 

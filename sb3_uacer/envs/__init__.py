@@ -6,7 +6,7 @@ until an env is made) and, on a headless Linux machine, picks MuJoCo's OpenGL ba
 
 from sb3_uacer.envs._rendering import select_headless_gl
 from sb3_uacer.envs.core import AdversarialEnv, PhysicsParameter
-from sb3_uacer.envs.perturbation import ROBUSTNESS_GRIDS, RobustnessGrid, perturb, robustness_grid
+from sb3_uacer.envs.perturbation import PROTOCOLS, ROBUSTNESS_GRIDS, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.registration import TASKS, make_shared_env, register_envs, shared_env_id, view_id
 from sb3_uacer.envs.views import AdversaryView, OpponentView, ProtagonistView, shared_env_of
 
@@ -14,6 +14,7 @@ select_headless_gl()
 register_envs()
 
 __all__ = [
+    "PROTOCOLS",
     "ROBUSTNESS_GRIDS",
     "TASKS",
     "AdversarialEnv",

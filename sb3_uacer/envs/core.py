@@ -103,10 +103,12 @@ class PhysicsParameter:
         """Check ``values`` and write them; a bad value raises and changes nothing."""
         self.write(self.check(values))
 
-    def write(self, values: np.ndarray) -> None:
-        """Write already checked (or previously read) values and update what depends on them."""
+    def write(self, values: np.ndarray, update_derived: bool = True) -> None:
+        """Write already checked (or previously read) values and, unless ``update_derived`` is False,
+        update what the simulator derives from them (``update_derived=False`` is the reference
+        perturbation protocol of :func:`~sb3_uacer.envs.perturb`)."""
         self.array[self.index] = values
-        if self.on_change is not None:
+        if update_derived and self.on_change is not None:
             self.on_change()
 
 

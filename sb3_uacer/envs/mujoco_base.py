@@ -66,8 +66,9 @@ class MujocoAdversarialEnv(AdversarialEnv):
     Adversary action ``a`` (after clipping and scaling) sets row ``i`` of ``xfrc_applied`` to
     ``[a[2i], 0, a[2i + 1], 0, 0, 0]`` for the i-th body of ``bodies``, every other row to zero, and
     the force is held over all physics substeps of the control step. Physics parameters are named
-    as in :data:`PARAMETER_HELP`; after any edit MuJoCo's derived constants are recomputed with
-    ``mj_setConst``, so e.g. subtree masses (which velocity sensors and rewards use) follow a mass change.
+    as in :data:`PARAMETER_HELP`; after an edit MuJoCo's derived constants are recomputed with
+    ``mj_setConst``, so e.g. subtree masses (which velocity sensors and rewards use) follow a mass change,
+    unless the edit is written under the reference protocol (``perturb(..., protocol="reference")``).
     """
 
     def _bind_model(self, model: mujoco.MjModel, data: mujoco.MjData, bodies: Sequence[str]) -> None:

@@ -4,6 +4,19 @@
 live model, and on leaving the block (also by an exception) writes the saved values back exactly.
 Setting a grid point touches a few model entries (and, on MuJoCo, one ``mj_setConst``, ~30 us), so a
 121-point sweep runs on one env instance.
+
+Two protocols (``PROTOCOLS``):
+
+- ``"physical"`` (the default): after the edit MuJoCo's derived constants are recomputed
+  (``mj_setConst``): subtree masses, inverse weights, ... follow a mass change, as a model compiled
+  with that mass would have them;
+- ``"reference"``: the edited entries alone are written (``body_mass``, ``geom_friction``), as the
+  code the UACER and QARL papers' experiments ran on does (``change_first_metric`` in
+  ``src/dm_control_extensions/suite/walker_two_players.py`` of AryamanReddi99/quantal-adversarial-rl).
+  The derived constants keep their compiled values; the ``subtreelinvel`` speed sensors of walker,
+  hopper and cheetah divide the momentum by the stale subtree mass, so the measured speed (and the
+  reward) changes with the mass by a factor of M_new / M_nominal. Use it to set results beside the
+  papers' robustness heat maps over the mass axis.
 """
 
 from __future__ import annotations
@@ -18,16 +31,31 @@ import numpy.typing as npt
 
 from sb3_uacer.envs.views import shared_env_of
 
+PROTOCOLS = ("physical", "reference")
+"""How a perturbation is written: with MuJoCo's derived constants recomputed, or the entries alone."""
+
+
+def check_protocol(protocol: str) -> str:
+    """``protocol`` if it is one of ``PROTOCOLS``, else a ``ValueError`` naming the choices."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {PROTOCOLS}, got {protocol!r}")
+    return protocol
+
 
 @contextmanager
-def perturb(env: gym.Env, values: Mapping[str, npt.ArrayLike], relative: bool = False) -> Iterator[None]:
+def perturb(
+    env: gym.Env, values: Mapping[str, npt.ArrayLike], relative: bool = False, protocol: str = "physical"
+) -> Iterator[None]:
     """Set physics parameters of ``env`` (a shared env or a view) for the duration of the block.
 
     :param values: parameter name -> value (a number, or an array of the parameter's shape); names as the
         backend's ``physics_parameter`` documents
         (MuJoCo: ``"mass:<body>"``, ``"friction"``, ...; Pendulum: ``"mass"``, ``"length"``, ``"gravity"``).
     :param relative: values are factors of the current values instead of absolute values.
+    :param protocol: ``"physical"`` (derived constants recomputed) or ``"reference"`` (the entries
+        alone, as the papers' code); see the module docstring. Both restore the nominal model exactly.
     """
+    update_derived = check_protocol(protocol) == "physical"
     shared_env = shared_env_of(env)
     parameters = [shared_env.physics_parameter(name) for name in values]
     saved = [parameter.get() for parameter in parameters]
@@ -37,11 +65,11 @@ def perturb(env: gym.Env, values: Mapping[str, npt.ArrayLike], relative: bool = 
     ]
     try:
         for parameter, target in zip(parameters, targets, strict=True):
-            parameter.write(target)
+            parameter.write(target, update_derived)
         yield
     finally:
         for parameter, saved_values in reversed(list(zip(parameters, saved, strict=True))):
-            parameter.write(saved_values)
+            parameter.write(saved_values, update_derived)
 
 
 @dataclass(frozen=True)

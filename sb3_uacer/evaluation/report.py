@@ -8,7 +8,8 @@ The run folder convention (what the training CLI writes, and :func:`report` read
           seed_<n>/           one training run; n is an integer
             robustness.npz    the RobustnessEvalCallback record (curves, heat maps, stability, K analysis)
             worst_case.json   optional, from the worst-case evaluation:
-                              {"mean_return": float, "std_return": float, "n_episodes": int}
+                              {"mean_return": float, "std_return": float, "n_episodes": int,
+                               "protocol": {...}}  (``WorstCaseProtocol``; absent in older files)
             config.json       optional: {"method": str, "task": str, "seed": int, "n_critics": int | null,
                               "family": str}; every key is optional
 
@@ -21,7 +22,10 @@ Written to ``out_dir``: ``curves_<task>``, ``heatmaps_<task>`` and ``k_analysis_
 ``.png`` and ``.pdf``); ``stability``, ``robustness`` (the final robustness number) and ``worst_case``
 tables (each ``.md`` and ``.tex``); ``summary.json`` (every number, per task and method); ``report.md``
 (the Markdown tables, the figure list and notes). Missing pieces (no worst-case file, one seed, a seed
-with too few evaluations, an unreadable file) leave a note and skip only what they affect.
+with too few evaluations, an unreadable file) leave a note and skip only what they affect. Results
+measured differently are refused, naming the difference: worst-case returns of different
+protocols (attacker, M, episodes, deterministic; not the per-run seed), and robustness records
+with different episodes per point, action choice or perturbation protocol (or, within a task, grid).
 """
 
 from __future__ import annotations
@@ -63,6 +67,7 @@ class Run:
     worst_case_return: float | None
     n_critics: int | None
     family: str
+    worst_case_protocol: dict[str, Any] | None = None
 
 
 @dataclass
@@ -100,7 +105,9 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
                 record = None
     worst_case = _read_json(path / WORST_CASE_FILE, notes)
     worst_case_return = None
+    worst_case_protocol = None
     if worst_case is not None:
+        worst_case_protocol = worst_case.get("protocol")
         value = worst_case.get("mean_return")
         if isinstance(value, int | float) and math.isfinite(value):
             worst_case_return = float(value)
@@ -120,7 +127,15 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
         notes.append(f"{path}: no {RECORD_FILE} and no {WORST_CASE_FILE}; skipped")
         return None
     return Run(
-        task, method, seed, path, record, worst_case_return, n_critics, str(config.get("family", method))
+        task,
+        method,
+        seed,
+        path,
+        record,
+        worst_case_return,
+        n_critics,
+        str(config.get("family", method)),
+        worst_case_protocol if worst_case_return is not None else None,
     )
 
 
@@ -142,6 +157,50 @@ def load_runs(runs_dir: str | os.PathLike[str]) -> tuple[list[Run], list[str]]:
                 if run is not None:
                     runs.append(run)
     return runs, notes
+
+
+def _differences(first: dict[str, Any] | None, other: dict[str, Any] | None) -> list[str]:
+    """The keys (all but ``seed``) whose values differ between two protocol dicts (``None``: unrecorded)."""
+    first, other = first or {}, other or {}
+    keys = [key for key in {**first, **other} if key != "seed"]
+    return [
+        f"{key} {first.get(key)!r} vs {other.get(key)!r}" for key in keys if first.get(key) != other.get(key)
+    ]
+
+
+def _record_protocol(record: RobustnessRecord) -> dict[str, Any]:
+    return {
+        "n_eval_episodes": record.n_eval_episodes,
+        "deterministic": record.deterministic,
+        "protocol": record.protocol,
+    }
+
+
+def check_protocols(runs: list[Run]) -> None:
+    """Raise a ``ValueError`` naming two runs and what differs when results of different protocols would
+    share a table (see the module docstring)."""
+    measured = [run for run in runs if run.worst_case_return is not None]
+    for run in measured[1:]:
+        differences = _differences(measured[0].worst_case_protocol, run.worst_case_protocol)
+        if differences:
+            raise ValueError(
+                f"worst-case results of different protocols cannot share one table: {measured[0].path} and "
+                f"{run.path} differ in {'; '.join(differences)}; rerun `python -m sb3_uacer worst-case` "
+                "with the same settings, or report them separately"
+            )
+    recorded = [run for run in runs if run.record is not None]
+    for run in recorded[1:]:
+        first = recorded[0]
+        differences = _differences(_record_protocol(first.record), _record_protocol(run.record))
+        same_task = [other for other in recorded if other.task == run.task]
+        if same_task[0].record.grid != run.record.grid:
+            differences.append(f"grid {same_task[0].record.grid} vs {run.record.grid}")
+            first = same_task[0]
+        if differences:
+            raise ValueError(
+                f"robustness records of different protocols cannot share one table: {first.path} and "
+                f"{run.path} differ in {'; '.join(differences)}"
+            )
 
 
 def _aligned_curves(records: list[RobustnessRecord], by_iteration: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -187,6 +246,7 @@ def report(
     result = Report(notes=notes)
     if methods is not None:
         runs = [run for run in runs if run.method in methods]
+    check_protocols(runs)
     order = methods if methods is not None else sorted({run.method for run in runs})
     by_task: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:

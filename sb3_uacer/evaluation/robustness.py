@@ -27,6 +27,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
+from sb3_uacer.envs.perturbation import check_protocol
 
 Model = BaseAlgorithm | BasePolicy
 _RECORD_VERSION = 1
@@ -79,6 +80,7 @@ def evaluate_robustness(
     n_eval_episodes: int = 1,
     deterministic: bool = False,
     seed: int = 0,
+    protocol: str = "physical",
 ) -> np.ndarray:
     """Undiscounted returns of ``model`` on ``env`` per point of ``grid``: shape (rows, columns, episodes).
 
@@ -90,12 +92,15 @@ def evaluate_robustness(
 
     :param env: the protagonist's task with no adversary (e.g. ``ProtagonistView(task)``), with the
         protagonist's observation and action spaces.
+    :param protocol: how each point is written (:func:`~sb3_uacer.envs.perturb`): ``"physical"``
+        (MuJoCo's derived constants recomputed) or ``"reference"`` (the entries alone, as the papers' code)
     """
+    check_protocol(protocol)
     _check_spaces(env, model)
     returns = np.empty((*grid.shape, n_eval_episodes), dtype=np.float64)
     with _forked_rng(model.device):
         for point, ((row, column), values) in enumerate(grid.points()):
-            with perturb(env, values):
+            with perturb(env, values, protocol=protocol):
                 for episode in range(n_eval_episodes):
                     seed_here = episode_seed(seed, point, episode, n_eval_episodes)
                     torch.manual_seed(seed_here)
@@ -113,6 +118,8 @@ class RobustnessRecord:
     :param robustness: the grid mean of each evaluation (the robustness number).
     :param returns: every episode's return, shape (evaluations, rows, columns, episodes).
     :param sweep_seconds: the wall-clock time of each sweep.
+    :param protocol: the perturbation protocol (``"physical"`` or ``"reference"``); records written
+        before it existed are ``"physical"``.
     """
 
     grid: RobustnessGrid
@@ -124,10 +131,16 @@ class RobustnessRecord:
     robustness: np.ndarray
     returns: np.ndarray
     sweep_seconds: np.ndarray
+    protocol: str = "physical"
 
     @classmethod
     def empty(
-        cls, grid: RobustnessGrid, n_eval_episodes: int, deterministic: bool, seed: int
+        cls,
+        grid: RobustnessGrid,
+        n_eval_episodes: int,
+        deterministic: bool,
+        seed: int,
+        protocol: str = "physical",
     ) -> RobustnessRecord:
         return cls(
             grid,
@@ -139,6 +152,7 @@ class RobustnessRecord:
             robustness=np.empty(0, dtype=np.float64),
             returns=np.empty((0, *grid.shape, n_eval_episodes), dtype=np.float64),
             sweep_seconds=np.empty(0, dtype=np.float64),
+            protocol=protocol,
         )
 
     def __len__(self) -> int:
@@ -179,11 +193,12 @@ class RobustnessRecord:
 
     def same_protocol(self, other: RobustnessRecord) -> bool:
         """Whether ``other`` sweeps the same grid the same way, so the two can share one record."""
-        return (self.grid, self.n_eval_episodes, self.deterministic, self.seed) == (
+        return (self.grid, self.n_eval_episodes, self.deterministic, self.seed, self.protocol) == (
             other.grid,
             other.n_eval_episodes,
             other.deterministic,
             other.seed,
+            other.protocol,
         )
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -209,6 +224,7 @@ class RobustnessRecord:
                     robustness=self.robustness,
                     returns=self.returns,
                     sweep_seconds=self.sweep_seconds,
+                    protocol=self.protocol,
                 )
                 file.flush()
                 os.fsync(file.fileno())
@@ -241,6 +257,7 @@ def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
             robustness=data["robustness"],
             returns=data["returns"],
             sweep_seconds=data["sweep_seconds"],
+            protocol=str(data["protocol"]) if "protocol" in data else "physical",
         )
 
 
@@ -283,6 +300,9 @@ class RobustnessEvalCallback(EventCallback):
     :param every_iterations: trainer mode: evaluate every ``every_iterations`` iterations (the paper: 5).
     :param deterministic: act with the policy's mean action; QARL's evaluation acts stochastically.
     :param seed: base seed of every sweep (see :func:`episode_seed`).
+    :param protocol: how the grid's values are written: ``"physical"`` (MuJoCo's derived constants
+        recomputed, the default) or ``"reference"`` (the entries alone, as the papers' code; see
+        :func:`~sb3_uacer.envs.perturb`).
     :param record_path: the ``.npz`` file that keeps every evaluation; None keeps them in memory only.
     :param callback_after_eval: an SB3 callback to run after each evaluation; it can stop training.
     :param verbose: 1 prints each evaluation.
@@ -297,6 +317,7 @@ class RobustnessEvalCallback(EventCallback):
         every_iterations: int = 5,
         deterministic: bool = False,
         seed: int = 0,
+        protocol: str = "physical",
         record_path: str | os.PathLike[str] | None = None,
         callback_after_eval: BaseCallback | None = None,
         verbose: int = 0,
@@ -332,8 +353,9 @@ class RobustnessEvalCallback(EventCallback):
         self.every_iterations = every_iterations
         self.deterministic = deterministic
         self.seed = seed
+        self.protocol = check_protocol(protocol)
         self.record_path = None if record_path is None else Path(record_path)
-        self.record = RobustnessRecord.empty(self.grid, n_eval_episodes, deterministic, seed)
+        self.record = RobustnessRecord.empty(self.grid, n_eval_episodes, deterministic, seed, protocol)
         if self.record_path is not None and self.record_path.exists():
             self.record = self._resumed_record(self.record_path)
         self.last_mean_reward = float(self.record.robustness[-1]) if len(self.record) else -np.inf
@@ -346,7 +368,8 @@ class RobustnessEvalCallback(EventCallback):
         if not record.same_protocol(self.record):
             raise ValueError(
                 f"{path} holds evaluations of another protocol (grid {record.grid}, "
-                f"{record.n_eval_episodes} episodes, deterministic={record.deterministic}, seed {record.seed}); "
+                f"{record.n_eval_episodes} episodes, deterministic={record.deterministic}, seed {record.seed}, "
+                f"protocol {record.protocol!r}); "
                 "pass the same settings to continue it, or another record_path"
             )
         return record
@@ -388,7 +411,13 @@ class RobustnessEvalCallback(EventCallback):
     def _evaluate(self, iteration: int | None) -> bool:
         start = time.perf_counter()
         returns = evaluate_robustness(
-            self.model, self.eval_env, self.grid, self.n_eval_episodes, self.deterministic, self.seed
+            self.model,
+            self.eval_env,
+            self.grid,
+            self.n_eval_episodes,
+            self.deterministic,
+            self.seed,
+            self.protocol,
         )
         self.num_timesteps = self.model.num_timesteps
         if iteration is not None and (self.record.iterations >= iteration).any():

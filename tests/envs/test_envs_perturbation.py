@@ -2,6 +2,7 @@
 
 import time
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -36,6 +37,51 @@ def test_perturb_sets_exactly_the_named_values_and_restores_the_model_bit_for_bi
         np.testing.assert_array_equal(model.geom_friction, expected_frictions)
         # Derived constants follow: the subtree masses that velocity sensors and rewards use.
         assert model.body_subtreemass[torso] == pytest.approx(masses[1:].sum() - masses[torso] + 5.0)
+    assert model_snapshot(model) == nominal
+
+
+def _torso_speed(env, mass: float, protocol: str) -> tuple[float, float]:
+    """The walker's measured speed (``torso_subtreelinvel`` x) in one fixed moving state with the torso
+    mass set under ``protocol``, and the subtree mass the sensor divided by."""
+    model, data = env.model, env.data
+    sensor = model.sensor("torso_subtreelinvel")
+    with perturb(env, {"mass:torso": mass}, protocol=protocol):
+        data.qpos[:] = model.qpos0
+        data.qvel[:] = np.linspace(-1.0, 1.5, model.nv)
+        mujoco.mj_forward(model, data)
+        return float(data.sensordata[sensor.adr[0]]), float(model.body_subtreemass[model.body("torso").id])
+
+
+@pytest.mark.parametrize("mass", [5.0, 15.0])
+def test_the_reference_protocol_leaves_subtree_masses_stale_and_scales_the_measured_speed(
+    model_snapshot, mass
+):
+    """As the papers' code: body_mass written alone; the speed sensor divides the momentum by the old mass."""
+    env, model = _walker()
+    nominal = model_snapshot(model)
+    torso = model.body("torso").id
+    nominal_subtree = model.body_subtreemass.copy()
+    with perturb(env, {"mass:torso": mass}, protocol="reference"):
+        assert model.body_mass[torso] == mass
+        np.testing.assert_array_equal(model.body_subtreemass, nominal_subtree)
+    assert model_snapshot(model) == nominal
+    physical_speed, true_mass = _torso_speed(env, mass, "physical")
+    reference_speed, stale_mass = _torso_speed(env, mass, "reference")
+    assert stale_mass == nominal_subtree[torso] and true_mass == pytest.approx(
+        nominal_subtree[torso] - model.body_mass[torso] + mass
+    )
+    # same momentum, divided by the stale (reference) or the true (physical) subtree mass
+    assert reference_speed == pytest.approx(physical_speed * true_mass / stale_mass, rel=1e-9)
+    assert abs(reference_speed - physical_speed) > 1e-3
+    assert model_snapshot(model) == nominal  # both protocols restore the nominal model exactly
+
+
+def test_an_unknown_protocol_is_an_error_that_changes_nothing(model_snapshot):
+    env, model = _walker()
+    nominal = model_snapshot(model)
+    message = r"protocol must be one of \('physical', 'reference'\), got 'paper'"
+    with pytest.raises(ValueError, match=message), perturb(env, {"mass:torso": 5.0}, protocol="paper"):
+        pass
     assert model_snapshot(model) == nominal
 
 

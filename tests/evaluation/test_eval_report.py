@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sb3_uacer.envs import RobustnessGrid
-from sb3_uacer.evaluation import RobustnessRecord
+from sb3_uacer.evaluation import RobustnessRecord, load_robustness_record
 from sb3_uacer.evaluation.report import load_runs, report
 
 GRID = RobustnessGrid("mass", (0.5, 1.5), "length", (0.5, 1.5))
@@ -122,3 +122,54 @@ def test_an_empty_runs_folder_gives_a_report_with_a_note_and_a_missing_one_raise
     assert f"no runs found in {tmp_path / 'runs'}" in result.notes
     with pytest.raises(FileNotFoundError):
         report(tmp_path / "missing", tmp_path / "out")
+
+
+def test_the_report_refuses_worst_case_results_of_different_protocols(tmp_path):
+    root = tmp_path / "runs"
+    protocol = {
+        "attacker": "sb3_uacer.uacer_sac.uacer_sac:UACERSAC",
+        "attacker_settings": {"batch_size": 256},
+        "n_iterations": 10,
+        "episodes_per_iteration": 5,
+        "n_eval_episodes": 20,
+        "deterministic": False,
+        "seed": 0,
+    }
+    for method, seed, changes in (
+        ("UACER", 0, {}),
+        ("UACER", 1, {"seed": 1}),
+        ("QARL", 0, {"n_iterations": 5}),
+    ):
+        _run(root, "Pendulum", method, seed, [1.0, 2.0], 10.0)
+        payload = {
+            "mean_return": 10.0,
+            "std_return": 1.0,
+            "n_episodes": 20,
+            "protocol": {**protocol, **changes},
+        }
+        (root / "Pendulum" / method / f"seed_{seed}" / "worst_case.json").write_text(json.dumps(payload))
+    with pytest.raises(
+        ValueError, match=r"worst-case results of different protocols .* n_iterations 5 vs 10"
+    ):
+        report(root, tmp_path / "out")
+    report(root, tmp_path / "out", methods=["UACER"])  # the seed is per run: not a difference
+
+    (root / "Pendulum" / "QARL" / "seed_0" / "worst_case.json").unlink()
+    record = RobustnessRecord.empty(GRID, 1, False, 0, protocol="reference").append(
+        5, 100, np.ones((2, 2, 1)), 0.1
+    )
+    record.save(root / "Pendulum" / "QARL" / "seed_0" / "robustness.npz")
+    with pytest.raises(
+        ValueError, match=r"robustness records of different protocols .* protocol 'physical' vs 'reference'"
+    ):
+        report(root, tmp_path / "out")
+
+
+def test_a_record_keeps_its_perturbation_protocol(tmp_path):
+    record = RobustnessRecord.empty(GRID, 1, False, 0, protocol="reference").append(
+        5, 100, np.ones((2, 2, 1)), 0.1
+    )
+    record.save(tmp_path / "r.npz")
+    loaded = load_robustness_record(tmp_path / "r.npz")
+    assert loaded.protocol == "reference" and loaded.same_protocol(record)
+    assert not loaded.same_protocol(RobustnessRecord.empty(GRID, 1, False, 0))

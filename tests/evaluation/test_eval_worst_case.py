@@ -8,8 +8,12 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_uacer.envs import ProtagonistView
+from sb3_uacer import UACERSAC
+from sb3_uacer.envs import ProtagonistView, make_shared_env
+from sb3_uacer.envs.temperature import TemperatureEnv
 from sb3_uacer.evaluation.worst_case import (
+    PAPER_ADVERSARY,
+    WorstCaseProtocol,
     evaluate_against,
     train_worst_case_adversary,
     worst_case_evaluation,
@@ -82,3 +86,59 @@ def test_bad_input() -> None:
         train_worst_case_adversary(protagonist, "Pendulum", 0)
     with pytest.raises(ValueError, match="the protagonist observes"):
         evaluate_against(protagonist, "InvertedPendulum")
+
+
+def test_the_default_attacker_is_one_plain_sac_with_the_papers_settings_and_the_protocol_is_recorded() -> (
+    None
+):
+    protagonist = tiny_protagonist()
+    result, adversary = worst_case_evaluation(
+        protagonist,
+        "Pendulum",
+        n_iterations=1,
+        episodes_per_iteration=1,
+        n_eval_episodes=2,
+        seed=3,
+        horizon=HORIZON,
+    )
+    assert type(adversary) is UACERSAC and adversary.seed == 20_003
+    assert (
+        adversary.critic.n_critics == 2
+        and not adversary.policy.diversity
+        and adversary.policy.net_arch == [256] * 3
+    )
+    assert (adversary.batch_size, adversary.learning_starts, adversary.actor_learning_starts) == (
+        256,
+        3000,
+        5000,
+    )
+    assert adversary.learning_rate == 1e-4 and adversary.qf_learning_rate == 3e-4
+    assert adversary.ent_coef_learning_rate == 3e-4 and adversary.ent_coef == "auto_0.005"
+    assert not adversary.uniform_warmup and adversary.train_freq.frequency == 3
+    assert result.protocol == WorstCaseProtocol(
+        "sb3_uacer.uacer_sac.uacer_sac:UACERSAC", PAPER_ADVERSARY, 1, 1, 2, deterministic=False, seed=3
+    )
+    assert result.to_dict()["protocol"]["deterministic"] is False
+    sampled = evaluate_against(
+        protagonist, "Pendulum", adversary, n_episodes=2, deterministic=False, seed=3, horizon=HORIZON
+    )
+    assert (result.mean_return, result.std_return) == (
+        sampled.mean_return,
+        sampled.std_return,
+    )  # sampled, as the reference
+    mean, _ = worst_case_evaluation(
+        protagonist, "Pendulum", 1, 1, 2, seed=3, deterministic=True, horizon=HORIZON
+    )
+    assert mean.protocol.deterministic and mean.mean_return != result.mean_return
+
+
+def test_a_qarl_protagonist_faces_the_attacker_at_temperature_zero() -> None:
+    def task() -> TemperatureEnv:
+        return TemperatureEnv(make_shared_env("Pendulum", horizon=HORIZON))
+
+    protagonist = SAC("MlpPolicy", ProtagonistView(task), policy_kwargs=dict(net_arch=[8]), seed=0)
+    _, adversary = worst_case_evaluation(
+        protagonist, task, n_iterations=1, episodes_per_iteration=2, n_eval_episodes=1
+    )
+    observations = adversary.replay_buffer.observations[: 2 * HORIZON, 0]
+    assert observations.shape[1] == 4 and (observations[:, -1] == 0).all()

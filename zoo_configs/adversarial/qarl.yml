@@ -12,6 +12,9 @@
 # QARL: the adversary's temperature is drawn per episode from Gamma(k, 1000), k from 50 towards 1
 # (teacher: KL step 0.5, every 30 records, the task's performance lower bound of Table II); it is
 # appended to both observations and is the adversary's entropy coefficient (ent_coef: observation).
+# The teacher's records come from both phases of an iteration (5 + 5 episodes, the protagonist's
+# discounted return from the task reward), as the reference qarl_experiment.py of
+# AryamanReddi99/quantal-adversarial-rl does: k can move after iterations 3, 6, 9, ...
 # Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
 
 agent: &agent
