@@ -145,7 +145,7 @@ def test_every_config_builds_its_trainer_for_every_task(path: Path) -> None:
         assert (trainer.adversary is None) == (config["method"] in ("sac", "mixedne-ld", "cat"))
         if config["method"] == "mixedne-ld":
             assert isinstance(trainer.protagonist.actor, MixedNEActor)
-            assert isinstance(trainer.protagonist.actor.optimizer, PreconditionedSGLD)
+            assert isinstance(trainer.protagonist.actor.optimizer.inner, PreconditionedSGLD)
         if config["method"] == "qarl":
             assert trainer.adversary.temperature_from_observation
             assert (
@@ -232,7 +232,7 @@ def test_a_qarl_run_evaluates_with_temperature_zero(tmp_path: Path) -> None:
         params=TINY,
         progress_bar=False,
     )
-    assert trainer.method.teacher.num_records == 2  # episodes_per_agent 1 x 2 iterations
+    assert trainer.method.teacher.num_records == 4  # (1 adversary + 1 protagonist episode) x 2 iterations
     record = load_robustness_record(run / "robustness.npz")
     assert record.iterations.tolist() == [1, 2]
     eval_env = trainer.callbacks[0].eval_env

@@ -26,6 +26,7 @@ refuses to put results of different protocols in one table.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -124,8 +125,8 @@ class EvaluationResult:
 
 
 def default_adversary(env: AdversaryView, seed: int | None = None, device: str = "auto") -> UACERSAC:
-    """A fresh plain SAC attacker with ``PAPER_ADVERSARY``'s settings."""
-    return UACERSAC("MlpPolicy", env, seed=seed, device=device, **PAPER_ADVERSARY)
+    """A fresh plain SAC attacker with ``PAPER_ADVERSARY``'s settings (a copy: SB3 writes into policy_kwargs)."""
+    return UACERSAC("MlpPolicy", env, seed=seed, device=device, **copy.deepcopy(PAPER_ADVERSARY))
 
 
 def evaluate_against(
@@ -230,7 +231,13 @@ def worst_case_evaluation(
     )
     name, settings = attacker or (_class_path(adversary), {})
     protocol = WorstCaseProtocol(
-        name, dict(settings), n_iterations, episodes_per_iteration, n_eval_episodes, deterministic, seed
+        name,
+        copy.deepcopy(settings),
+        n_iterations,
+        episodes_per_iteration,
+        n_eval_episodes,
+        deterministic,
+        seed,
     )
     return EvaluationResult(result.mean_return, result.std_return, result.n_episodes, protocol), adversary
 

@@ -71,4 +71,4 @@ def test_qarl_uacer_protagonist_beats_a_random_one_against_the_trained_adversary
     random = mean_return(RandomProtagonist(), against_adversary)
     assert random < -1200
     assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
-    assert method.teacher.num_records == 15
+    assert method.teacher.num_records == 30  # both phases: 2 x 15

@@ -160,7 +160,8 @@ def test_the_report_refuses_worst_case_results_of_different_protocols(tmp_path):
     )
     record.save(root / "Pendulum" / "QARL" / "seed_0" / "robustness.npz")
     with pytest.raises(
-        ValueError, match=r"robustness records of different protocols .* protocol 'physical' vs 'reference'"
+        ValueError,
+        match=r"robustness records of different protocols .* differ in protocol 'reference' vs 'physical'",
     ):
         report(root, tmp_path / "out")
 

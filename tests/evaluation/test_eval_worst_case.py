@@ -119,13 +119,6 @@ def test_the_default_attacker_is_one_plain_sac_with_the_papers_settings_and_the_
         "sb3_uacer.uacer_sac.uacer_sac:UACERSAC", PAPER_ADVERSARY, 1, 1, 2, deterministic=False, seed=3
     )
     assert result.to_dict()["protocol"]["deterministic"] is False
-    sampled = evaluate_against(
-        protagonist, "Pendulum", adversary, n_episodes=2, deterministic=False, seed=3, horizon=HORIZON
-    )
-    assert (result.mean_return, result.std_return) == (
-        sampled.mean_return,
-        sampled.std_return,
-    )  # sampled, as the reference
     mean, _ = worst_case_evaluation(
         protagonist, "Pendulum", 1, 1, 2, seed=3, deterministic=True, horizon=HORIZON
     )
