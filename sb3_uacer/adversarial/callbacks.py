@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -112,6 +112,10 @@ class CheckpointEveryIterations(IterationCallback):
         if self.save_replay_buffers:  # a buffer the checkpoint cannot store fails now, not after an iteration
             for model in trainer.models.values():
                 check_supported(model.replay_buffer)
+
+    def resume_kwargs(self) -> dict[str, Any]:
+        """The arguments that rebuild this callback when ``AdversarialTrainer.load`` resumes the run."""
+        return {"path": str(self.path), "every": self.every, "save_replay_buffers": self.save_replay_buffers}
 
     def on_iteration_end(self, trainer: AdversarialTrainer, iteration: int) -> bool:
         if iteration % self.every == 0 or iteration == trainer.n_iterations:

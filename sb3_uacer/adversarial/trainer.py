@@ -16,6 +16,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import HumanOutputFormat, Logger, make_output_format
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.utils import get_latest_run_id
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm.auto import tqdm
 
@@ -58,6 +60,34 @@ def _view_of(model: OffPolicyAlgorithm, role: type[OpponentView], agent: str) ->
             f"got {type(view).__name__}"
         )
     return view
+
+
+def _check_callbacks(callbacks: Sequence[Any], protagonist_callback: Any, adversary_callback: Any) -> None:
+    """Callbacks of the wrong kind fail here, not with an ``AttributeError`` after an iteration."""
+    for callback in callbacks:
+        if not callable(getattr(callback, "on_iteration_end", None)):
+            hint = (
+                ": it is an SB3 callback, which runs inside each learn() of an agent: pass it as "
+                "protagonist_callback= (or adversary_callback=)"
+                if isinstance(callback, BaseCallback)
+                else ""
+            )
+            raise TypeError(
+                "callbacks= takes iteration callbacks (IterationCallback, or objects with "
+                f"on_iteration_end(trainer, iteration)), got {type(callback).__name__}{hint}"
+            )
+    for agent, given in (("protagonist", protagonist_callback), ("adversary", adversary_callback)):
+        for callback in given if isinstance(given, list) else [] if given is None else [given]:
+            if not isinstance(callback, BaseCallback):
+                hint = (
+                    ": an iteration callback goes in callbacks="
+                    if callable(getattr(callback, "on_iteration_end", None))
+                    else ""
+                )
+                raise TypeError(
+                    f"{agent}_callback= takes SB3 callbacks (a BaseCallback or a list of them), "
+                    f"got {type(callback).__name__}{hint}"
+                )
 
 
 def _class_path(obj: object) -> str:
@@ -113,15 +143,17 @@ class AdversarialTrainer:
         created once and reused, so their counters keep counting across phases
     :param adversary_callback: the same for the adversary
     :param callbacks: iteration-level callbacks (``IterationCallback`` or any object with
-        ``on_iteration_end(trainer, iteration) -> bool``) for evaluation, checkpoints, early stop
+        ``on_iteration_end(trainer, iteration) -> bool``) for evaluation, checkpoints, early stop;
+        those with ``resume_kwargs()`` are rebuilt by ``load``
     :param deterministic_opponent: whether the frozen agent acts deterministically
-    :param log_folder: one logger per model for the whole run, in ``log_folder/<agent>/``;
-        ``None``: stdout when ``verbose`` else nothing
+    :param log_folder: one logger per model for the whole run, in ``log_folder/<agent>/``. A model's
+        own ``tensorboard_log`` adds TensorBoard files in ``tensorboard_log/<agent>_<n>/`` (SB3's
+        layout) and its ``verbose >= 1`` the table on stdout, as SB3 would do for it
     :param log_formats: SB3 logger formats when ``log_folder`` is given
     :param seed: seeds the env resets of every phase (with the iteration and the agent), which
         makes runs, and resumed runs, reproducible on the CPU; ``None``: unseeded resets
     :param progress_bar: one progress bar over the iterations
-    :param verbose: 1 prints a line per iteration
+    :param verbose: 1 prints a line per iteration (and, without ``log_folder``, the models' tables)
     """
 
     def __init__(
@@ -148,6 +180,9 @@ class AdversarialTrainer:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         self.method = make_method(method, **(method_kwargs or {}))
+        if callable(getattr(callbacks, "on_iteration_end", None)):  # one callback, not in a list
+            callbacks = [callbacks]  # type: ignore[list-item]
+        _check_callbacks(callbacks, protagonist_callback, adversary_callback)
         self.protagonist = protagonist
         self.adversary = adversary
         self.n_iterations = n_iterations
@@ -221,14 +256,20 @@ class AdversarialTrainer:
             self.adversary_view.set_opponent(self.protagonist, deterministic=deterministic)
 
     def _set_loggers(self, log_suffix: str) -> None:
-        """One logger per model for the whole run (SB3 would otherwise make one per ``learn()``)."""
+        """One logger per model for the whole run (SB3 would otherwise make one per ``learn()``),
+        which honours the model's own ``tensorboard_log`` and ``verbose``."""
         for agent, model in self.models.items():
-            if self.log_folder is None:
-                outputs = [HumanOutputFormat(sys.stdout)] if self.verbose else []
-                model.set_logger(Logger(folder=None, output_formats=outputs))
-                continue
-            folder = str(self.log_folder / agent)
-            outputs = [make_output_format(f, folder, log_suffix) for f in self.log_formats]
+            folder, outputs = None, []
+            if self.log_folder is not None:
+                folder = str(self.log_folder / agent)
+                outputs = [make_output_format(f, folder, log_suffix) for f in self.log_formats]
+            if model.tensorboard_log is not None:
+                run = get_latest_run_id(model.tensorboard_log, agent) + 1
+                tensorboard_folder = os.path.join(model.tensorboard_log, f"{agent}_{run}")
+                outputs.append(make_output_format("tensorboard", tensorboard_folder))
+                folder = folder or tensorboard_folder
+            if model.verbose >= 1 or (self.log_folder is None and self.verbose):
+                outputs.append(HumanOutputFormat(sys.stdout))
             model.set_logger(Logger(folder=folder, output_formats=outputs))
 
     def _phase_seed(self, iteration: int, agent: AgentName) -> int | None:
@@ -379,6 +420,22 @@ class AdversarialTrainer:
             "replay_buffers": save_replay_buffers,
             "history": self.history,
             "rng": _rng_state(),
+            "options": {  # what load() needs to go on logging and checkpointing as this run does
+                "log_folder": None if self.log_folder is None else str(self.log_folder),
+                "log_formats": list(self.log_formats),
+                "progress_bar": self.progress_bar,
+                "verbose": self.verbose,
+            },
+            "callbacks": [
+                {"class": _class_path(callback), "kwargs": callback.resume_kwargs()}
+                for callback in self.callbacks
+                if callable(getattr(callback, "resume_kwargs", None))
+            ],
+            "other_callbacks": [
+                type(callback).__name__
+                for callback in self.callbacks
+                if not callable(getattr(callback, "resume_kwargs", None))
+            ],
         }
         (folder / "trainer.json").write_text(json.dumps(state))
 
@@ -397,8 +454,10 @@ class AdversarialTrainer:
         :param env: the task (a name or id of ``sb3_uacer.envs.TASKS``, or a factory of shared envs)
             from which the two views are made; or pass the views as ``protagonist_env`` and
             ``adversary_env``
-        :param kwargs: trainer arguments that are not saved (callbacks, log_folder, progress_bar,
-            verbose, log_formats)
+        :param kwargs: trainer arguments over the saved ones: ``log_folder``, ``log_formats``,
+            ``progress_bar`` and ``verbose`` are the run's unless given, and so are its iteration
+            callbacks that have ``resume_kwargs()`` (``CheckpointEveryIterations``) unless
+            ``callbacks`` is given; the others (e.g. ``RobustnessEvalCallback``) must be passed again
         The models' zip files hold pickles (SB3's format), as do the replay buffers of format-1
         checkpoints: load only checkpoints you trust.
         """
@@ -435,6 +494,17 @@ class AdversarialTrainer:
             models[agent] = model
         method = _import_class(state["method"])()
         method.load_state_dict(state["method_state"])
+        kwargs = {**state.get("options", {}), **kwargs}
+        if "callbacks" not in kwargs:
+            kwargs["callbacks"] = [
+                _import_class(saved["class"])(**saved["kwargs"]) for saved in state.get("callbacks", [])
+            ]
+            if state.get("other_callbacks"):
+                warnings.warn(
+                    f"{folder}: the run's callbacks {', '.join(state['other_callbacks'])} cannot be rebuilt "
+                    "(they have no resume_kwargs()): pass callbacks=[...] to load() to keep them",
+                    stacklevel=2,
+                )
         trainer = cls(
             models["protagonist"],
             models.get("adversary"),

@@ -397,3 +397,56 @@ def test_the_frozen_opponent_acts_as_deterministic_opponent_says(deterministic: 
         adversary_callback=PhaseLog("adversary", log),
     ).learn()
     assert asked == {"protagonist": {deterministic}, "adversary": {deterministic}}
+
+
+def test_callbacks_of_the_wrong_kind_fail_in_the_constructor() -> None:
+    protagonist, adversary = models()
+    evaluation = EvalCallback(ProtagonistView("Pendulum", horizon=HORIZON), warn=False)
+    with pytest.raises(
+        TypeError,
+        match=r"callbacks= takes iteration callbacks .* got EvalCallback: it is an SB3 callback.*"
+        r"pass it as protagonist_callback=",
+    ):
+        AdversarialTrainer(protagonist, adversary, callbacks=[evaluation])
+    checkpoint = CheckpointEveryIterations("unused")
+    with pytest.raises(
+        TypeError,
+        match=r"adversary_callback= takes SB3 callbacks .* got CheckpointEveryIterations: an "
+        "iteration callback goes in callbacks=",
+    ):
+        AdversarialTrainer(protagonist, adversary, adversary_callback=[evaluation, checkpoint])
+    with pytest.raises(TypeError, match=r"protagonist_callback= takes SB3 callbacks .* got function"):
+        AdversarialTrainer(protagonist, adversary, protagonist_callback=lambda _locals, _globals: True)
+    assert AdversarialTrainer(protagonist, adversary, callbacks=checkpoint).callbacks == [checkpoint]
+
+
+def test_the_models_own_tensorboard_log_and_verbose_are_honoured(tmp_path: Path, capsys) -> None:
+    protagonist, adversary = models()
+    protagonist.tensorboard_log = str(tmp_path / "tb")
+    adversary.verbose = 1
+    AdversarialTrainer(protagonist, adversary, n_iterations=1, episodes_per_agent=1).learn()
+    assert list((tmp_path / "tb" / "protagonist_1").glob("events.out.tfevents.*"))
+    out = capsys.readouterr().out
+    assert out.count("phase_return") == 1  # the adversary's table of its one phase, not the protagonist's
+
+
+def test_a_resumed_run_keeps_checkpointing_and_logging(tmp_path: Path) -> None:
+    class StopAfterOne(IterationCallback):  # as a run killed after its first checkpoint
+        def on_iteration_end(self, trainer, iteration):
+            return iteration < 1
+
+    checkpoints = CheckpointEveryIterations(str(tmp_path / "run"))
+    first = trainer(n_iterations=3, callbacks=[checkpoints, StopAfterOne()], log_folder=tmp_path / "logs")
+    first.learn()
+    with pytest.warns(UserWarning, match=r"the run's callbacks StopAfterOne cannot be rebuilt"):
+        resumed = AdversarialTrainer.load(tmp_path / "run", env=_pendulum)  # the README's recipe
+    assert resumed.log_folder == tmp_path / "logs" and len(resumed.callbacks) == 1
+    resumed.learn()
+    state = json.loads(
+        (tmp_path / "run" / (tmp_path / "run" / "LATEST").read_text() / "trainer.json").read_text()
+    )
+    assert state["iteration"] == 3  # checkpointed after iterations 2 and 3
+    rows = (tmp_path / "logs" / "protagonist" / "progress_resumed_1.csv").read_text().splitlines()
+    assert [row.split(",")[rows[0].split(",").index("iteration/n")] for row in rows[1:]] == ["2", "3"]
+    again = AdversarialTrainer.load(tmp_path / "run", env=_pendulum, callbacks=[], log_folder=None)
+    assert again.callbacks == [] and again.log_folder is None  # given arguments win over the saved ones
