@@ -1,6 +1,8 @@
 # The paper's ensemble-size analysis: UACER on QARL with K = 2..10 on Walker-Run and Hopper-Hop,
-# 5 seeds, full budget. K = 5 is the main study's qarl_uacer (same settings): run both studies into
-# the same output folder to share it, or keep k5 here for a self-contained figure.
+# 5 seeds, full budget: qarl_uacer.yml (the paper's settings) once per K, both agents with K critics,
+# labelled qarl_uacer_k<K> and grouped as the family qarl_uacer_K for the K box plots.
+# K = 5 is the main study's qarl_uacer (same settings, another label): keep k5 here for a
+# self-contained figure.
 #
 #   python -m sb3_uacer sweep --config benchmarks/study_paper_k.yml --ray auto
 #
@@ -10,16 +12,7 @@
 # heat maps can be set beside the paper's. This package's default, "physical", also recomputes MuJoCo's
 # derived constants (subtree masses, which the walker, hopper and cheetah speed sensors divide by).
 output: runs/study_paper_k
-configs:
-  - zoo_configs/adversarial/ablations/k2.yml
-  - zoo_configs/adversarial/ablations/k3.yml
-  - zoo_configs/adversarial/ablations/k4.yml
-  - zoo_configs/adversarial/ablations/k5.yml
-  - zoo_configs/adversarial/ablations/k6.yml
-  - zoo_configs/adversarial/ablations/k7.yml
-  - zoo_configs/adversarial/ablations/k8.yml
-  - zoo_configs/adversarial/ablations/k9.yml
-  - zoo_configs/adversarial/ablations/k10.yml
+configs: [zoo_configs/adversarial/qarl_uacer.yml]
 tasks: [WalkerRun, HopperHop]
 seeds: [0, 1, 2, 3, 4]
 threads_per_run: 1
@@ -27,4 +20,15 @@ threads_per_run: 1
 # CPU with AMX, against 1.15x in fp32). On a CPU or GPU without native bf16 the runs refuse to start
 # with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
 # The robustness sweeps use the reference perturbation protocol (see the header).
-params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference"]
+params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference",
+         "family:qarl_uacer_K"]
+variants:
+  k2: [protagonist.policy_kwargs.n_critics: 2, adversary.policy_kwargs.n_critics: 2]
+  k3: [protagonist.policy_kwargs.n_critics: 3, adversary.policy_kwargs.n_critics: 3]
+  k4: [protagonist.policy_kwargs.n_critics: 4, adversary.policy_kwargs.n_critics: 4]
+  k5: [protagonist.policy_kwargs.n_critics: 5, adversary.policy_kwargs.n_critics: 5]
+  k6: [protagonist.policy_kwargs.n_critics: 6, adversary.policy_kwargs.n_critics: 6]
+  k7: [protagonist.policy_kwargs.n_critics: 7, adversary.policy_kwargs.n_critics: 7]
+  k8: [protagonist.policy_kwargs.n_critics: 8, adversary.policy_kwargs.n_critics: 8]
+  k9: [protagonist.policy_kwargs.n_critics: 9, adversary.policy_kwargs.n_critics: 9]
+  k10: [protagonist.policy_kwargs.n_critics: 10, adversary.policy_kwargs.n_critics: 10]

@@ -11,11 +11,17 @@ A study file (YAML, read with ``yaml.safe_load``) names the runs: one per config
                                                          # as `train -params`
     task_params: {Pendulum: ["env_kwargs:{horizon: 30}"]}  # optional: overrides of one task's runs,
                                                            # applied after params
+    variants:                      # optional: each config's runs once per variant, with its overrides
+      k3: [protagonist.policy_kwargs.n_critics: 3, adversary.policy_kwargs.n_critics: 3]  # (after
+      k10: ["protagonist.policy_kwargs.n_critics:10", "adversary.policy_kwargs.n_critics:10"]  # the others)
     workers: 4                     # optional: runs at a time on this machine (default: its cores)
     threads_per_run: 1             # optional: torch/OpenMP threads of a run (default: cores // workers;
                                    # with --ray: 1, and it is the CPUs a run holds)
     device: auto                   # optional: cpu, cuda or auto (the default)
     report: runs/study/report      # optional: the report's folder (default: <output>/report)
+
+A variant is a list of overrides, each a ``key:value`` string (as ``-params``) or a ``{key: value}``
+mapping (YAML values); its runs are labelled ``<the config's label>_<variant>`` unless it sets ``label``.
 
 Relative paths (output, configs, report) are relative to the current folder, as in every other command,
 not to the study file's folder. Everything is checked before the first run starts: the keys and their
@@ -47,6 +53,7 @@ import argparse
 import json
 import multiprocessing
 import os
+import re
 import shlex
 import shutil
 import signal
@@ -84,6 +91,7 @@ STUDY_KEYS: dict[str, type] = {
     "n_iterations": int,
     "params": list,
     "task_params": dict,
+    "variants": dict,
     "workers": int,
     "threads_per_run": int,
     "device": str,
@@ -181,6 +189,32 @@ def _task(path: Path, key: str, name: Any) -> str:
     return task
 
 
+def _variants(path: Path, document: dict[str, Any]) -> dict[str | None, tuple[str, ...]]:
+    """Each variant's overrides as ``key:value`` strings; ``{None: ()}`` when the study has none."""
+    variants: dict[str | None, tuple[str, ...]] = {}
+    for name, items in (document.get("variants") or {None: []}).items():
+        if name is not None and (not isinstance(name, str) or not re.fullmatch(r"[\w.-]+", name)):
+            raise StudyError(
+                f"{path}: variants: a name must be letters, digits, '_', '.' or '-', got {name!r}"
+            )
+        items = [items] if isinstance(items, dict) else items
+        if not isinstance(items, list):
+            raise StudyError(f"{path}: variants: {name} must be a list of overrides, got {items!r}")
+        params: list[str] = []
+        for item in items:
+            if isinstance(item, str):
+                params.append(item)
+            elif isinstance(item, dict) and all(isinstance(key, str) for key in item):
+                params += [f"{key}:{value!r}" for key, value in item.items()]  # read back as Python literals
+            else:
+                raise StudyError(
+                    f"{path}: variants: {name}: an override is a key:value string or a {{key: value}} "
+                    f"mapping, got {item!r}"
+                )
+        variants[name] = tuple(params)
+    return variants
+
+
 def load_study(path: str | Path) -> Study:
     """Read and check the study file ``path`` and every run it names, before anything runs."""
     path = Path(path)
@@ -225,27 +259,40 @@ def load_study(path: str | Path) -> Study:
             raise StudyError(f"{path}: task_params: {name!r} is not in tasks ({', '.join(tasks)})")
         task_params[task] = _items(path, f"task_params: {name}", values, str, empty=True)
 
+    variants = _variants(path, document)
+
     output = Path(document["output"]).absolute()
     device = document.get("device", "auto")
     runs: list[Run] = []
-    owners: dict[Path, Path] = {}
+    owners: dict[Path, str] = {}
     for config_path in configs:
         for task in tasks:
-            run_params = (*params, *task_params.get(task, []))
-            try:
-                config = experiment.load_config(config_path, task, list(run_params))
-            except experiment.ConfigError as error:
-                raise StudyError(f"{path}: {error}") from None
-            n_iterations = document.get("n_iterations", config["n_iterations"])
-            for seed in seeds:
-                folder = experiment.run_folder(output, task, config, seed)
-                if folder in owners:
+            for variant, variant_params in variants.items():
+                run_params = (*params, *task_params.get(task, []), *variant_params)
+                try:
+                    config = experiment.load_config(config_path, task, list(run_params))
+                    if variant is not None and not any(
+                        p.partition(":")[0] == "label" for p in variant_params
+                    ):
+                        run_params += (f"label:{config['label'] + '_' + variant!r}",)
+                        config = experiment.load_config(config_path, task, list(run_params))
+                except experiment.ConfigError as error:
                     raise StudyError(
-                        f"{path}: configs {owners[folder]} and {config_path} both write {folder} "
-                        "(the same config, or the same label: give one another `label`)"
+                        f"{path}: {error}" + (f" (variant {variant})" if variant else "")
+                    ) from None
+                n_iterations = document.get("n_iterations", config["n_iterations"])
+                owner = str(config_path) + (f" (variant {variant})" if variant else "")
+                for seed in seeds:
+                    folder = experiment.run_folder(output, task, config, seed)
+                    if folder in owners:
+                        raise StudyError(
+                            f"{path}: configs {owners[folder]} and {owner} both write {folder} "
+                            "(the same config, or the same label: give one another `label`)"
+                        )
+                    owners[folder] = owner
+                    runs.append(
+                        Run(config_path, task, seed, n_iterations, run_params, output, folder, device)
                     )
-                owners[folder] = config_path
-                runs.append(Run(config_path, task, seed, n_iterations, run_params, output, folder, device))
 
     report_dir = Path(document["report"]).absolute() if "report" in document else output / "report"
     return Study(

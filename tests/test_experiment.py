@@ -250,8 +250,7 @@ EXPECTED_ABLATION = {  # file stem: (K, aggregation, diversity) of the paper-siz
     "pessimism_dec": (5, "pessimism-dec", True),
     "pessimism_inc": (5, "pessimism-inc", True),
     "pessimism_min": (5, "pessimism-min", True),
-    **{f"k{k}": (k, "tdu", True) for k in range(2, 11)},
-}
+}  # the K analysis is qarl_uacer.yml with a variant per K: benchmarks/study_paper_k.yml
 
 
 def test_the_ablation_files_are_the_papers() -> None:

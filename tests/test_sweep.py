@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sb3_uacer import sweep
+from sb3_uacer import experiment, sweep
 from sb3_uacer.__main__ import main as cli
 from sb3_uacer.evaluation import load_robustness_record
 
@@ -223,6 +223,42 @@ def test_task_params_and_resources(tmp_path: Path) -> None:
     assert study.resources() == (2, 3) and study.resources(workers=5, threads=1) == (5, 1)
 
 
+def test_variants_run_each_config_once_per_variant(tmp_path: Path) -> None:
+    variants = {
+        "k3": [{"protagonist.policy_kwargs.n_critics": 3}, {"adversary.policy_kwargs.n_critics": 3}],
+        "k4": ["protagonist.policy_kwargs.n_critics:4", "adversary.policy_kwargs:{n_critics: 4}"],
+    }
+    configs = [str(CONFIGS / "rarl_uacer.yml"), str(CONFIGS / "qarl_uacer.yml")]
+    study = sweep.load_study(
+        write_study(tmp_path, output="runs", configs=configs, seeds=[0, 1], variants=variants)
+    )
+    assert len(study.runs) == 2 * 2 * 2
+    labels = {run.folder.parent.name for run in study.runs}
+    assert labels == {"qarl_uacer_k3", "qarl_uacer_k4", "rarl_uacer_k3", "rarl_uacer_k4"}
+    k3 = next(run for run in study.runs if run.folder.parent.name == "rarl_uacer_k3")
+    assert k3.params[len(TINY) :] == (
+        "protagonist.policy_kwargs.n_critics:3",
+        "adversary.policy_kwargs.n_critics:3",
+        "label:'rarl_uacer_k3'",
+    )
+    for run in study.runs:
+        config = experiment.load_config(run.config, run.task, list(run.params))
+        k = int(run.folder.parent.name[-1])
+        assert config["label"] == run.folder.parent.name
+        assert config["protagonist"]["policy_kwargs"]["n_critics"] == k
+        assert config["adversary"]["policy_kwargs"]["n_critics"] == k
+
+    named = {"named": {"label": "mine", "protagonist.learning_rate": 1e-3}}  # one mapping of overrides
+    study = sweep.load_study(
+        write_study(tmp_path, output="runs", configs=configs[:1], seeds=[0], variants=named)
+    )
+    (run,) = study.runs
+    config = experiment.load_config(run.config, run.task, list(run.params))
+    assert (
+        run.folder.parent.name == config["label"] == "mine" and config["protagonist"]["learning_rate"] == 1e-3
+    )
+
+
 SAC = str(CONFIGS / "sac.yml")
 VALID = {"output": "runs", "configs": [SAC], "tasks": ["Pendulum"], "seeds": [0]}
 
@@ -246,6 +282,20 @@ VALID = {"output": "runs", "configs": [SAC], "tasks": ["Pendulum"], "seeds": [0]
         (
             {"params": ["n_iteration:3"]},
             r".*sac.yml \[Pendulum\]: unknown key 'n_iteration'; allowed: adversary",
+        ),
+        ({"variants": {"k 3": []}}, r"variants: a name must be letters, digits, '_', '.' or '-', got 'k 3'"),
+        ({"variants": {"k3": "n_critics:3"}}, r"variants: k3 must be a list of overrides, got 'n_critics:3'"),
+        (
+            {"variants": {"k3": [3]}},
+            r"variants: k3: an override is a key:value string or a \{key: value\} mapping, got 3",
+        ),
+        (
+            {"variants": {"k3": ["n_critics:3"]}},
+            r".*sac.yml \[Pendulum\]: unknown key 'n_critics'.* \(variant k3\)$",
+        ),
+        (
+            {"variants": {"a": [{"label": "same"}], "b": ["label:same"]}},
+            r"configs .*sac.yml \(variant a\) and .*sac.yml \(variant b\) both write .*same/seed_0",
         ),
     ],
 )
