@@ -60,5 +60,5 @@ def test_the_k_study_is_qarl_uacer_once_per_k() -> None:
                     "n_critics": k,
                     "diversity": True,
                 }
-                assert config[agent]["aggregation"] == "tdu"
+                assert config[agent]["aggregation"] == "tdu" and config[agent]["precision"] == "bf16"
             assert config["adversary"]["ent_coef"] == "observation"
