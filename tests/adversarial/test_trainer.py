@@ -212,7 +212,8 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     )
     first.learn()
     assert first.iteration == 2
-    resumed = AdversarialTrainer.load(tmp_path / "run", env=_pendulum)
+    with pytest.warns(UserWarning, match="the run's callbacks StopAfterTwo cannot be rebuilt"):
+        resumed = AdversarialTrainer.load(tmp_path / "run", env=_pendulum)
     assert resumed.iteration == 2 and resumed.n_iterations == 4
     resumed.learn()
 
