@@ -105,7 +105,9 @@ def test_a_failed_run_is_reported_the_others_finish_and_resume(
     printed = capsys.readouterr().out
     log = output / "Pendulum" / "broken" / "seed_0" / sweep.LOG_FILE
     assert "1 done, 0 skipped, 1 failed" in printed
-    assert f"| Pendulum/broken/seed_0 | ConfigError: {broken} [Pendulum]: bad protagonist settings:" in printed
+    assert (
+        f"| Pendulum/broken/seed_0 | ConfigError: {broken} [Pendulum]: bad protagonist settings:" in printed
+    )
     assert f"bogus_option' | {log} |" in printed
     assert "Traceback (most recent call last)" in log.read_text()
     assert run_folders(output) == {run.name}
