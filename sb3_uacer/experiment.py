@@ -37,6 +37,7 @@ from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer
 from sb3_uacer.adversarial.methods import AgentName
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
+from sb3_uacer.config_files import find_config
 from sb3_uacer.envs import (
     PROTOCOLS,
     TASKS,
@@ -159,8 +160,11 @@ def task_name(name: str) -> str:
 
 
 def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str, Any]:
-    """The entry of ``task`` in ``path`` with defaults filled in and ``params`` applied, checked."""
-    path = Path(path)
+    """The entry of ``task`` in ``path`` with defaults filled in and ``params`` applied, checked.
+
+    ``path`` is a file, or one of the shipped configs (``zoo_configs/...``, see ``sb3_uacer.config_files``).
+    """
+    path = find_config(path)
     task = task_name(task)
     try:
         document = yaml.safe_load(path.read_text())

@@ -76,6 +76,7 @@ from tqdm import tqdm
 
 from sb3_uacer import experiment
 from sb3_uacer.adversarial.trainer import LATEST
+from sb3_uacer.config_files import find_config
 from sb3_uacer.envs import TASKS
 
 if TYPE_CHECKING:
@@ -217,7 +218,7 @@ def _variants(path: Path, document: dict[str, Any]) -> dict[str | None, tuple[st
 
 def load_study(path: str | Path) -> Study:
     """Read and check the study file ``path`` and every run it names, before anything runs."""
-    path = Path(path)
+    path = find_config(path)
     try:
         document = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
@@ -238,7 +239,7 @@ def load_study(path: str | Path) -> Study:
         if key in document and document[key] < 1:
             raise StudyError(f"{path}: {key} must be >= 1, got {document[key]}")
 
-    configs = [Path(config).absolute() for config in _items(path, "configs", document["configs"], str)]
+    configs = [find_config(config).absolute() for config in _items(path, "configs", document["configs"], str)]
     for config in configs:
         if not config.is_file():
             raise StudyError(

@@ -4,6 +4,8 @@ Every option after the script name is the zoo's (``python -m sb3_uacer.zoo train
 
     python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1 -conf zoo_configs/uacer_sac.yml
     python -m sb3_uacer.zoo enjoy --algo uacer_sac --env Pendulum-v1 -f logs --no-render
+
+``-conf zoo_configs/uacer_sac.yml`` names the shipped config from any folder (``sb3_uacer.config_files``).
 """
 
 from __future__ import annotations
@@ -12,13 +14,29 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from rl_zoo3.enjoy import enjoy
-from rl_zoo3.train import train
+from sb3_uacer.common.optional import missing_extra
+from sb3_uacer.config_files import find_config
+
+try:
+    from rl_zoo3.enjoy import enjoy
+    from rl_zoo3.train import train
+except ModuleNotFoundError as error:
+    raise missing_extra(error, "zoo", "sb3_uacer.zoo (the RL Baselines3 Zoo's scripts)") from error
 
 from sb3_uacer.zoo.registration import register
 
 PROG = "python -m sb3_uacer.zoo"
+CONFIG_FLAGS = ("-conf", "--conf-file")
 SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy}
+
+
+def _shipped_config_paths(options: list[str]) -> list[str]:
+    """``options`` with a ``-conf`` file that is not here replaced by the shipped config of that name."""
+    options = list(options)
+    for index, option in enumerate(options[:-1]):
+        if option in CONFIG_FLAGS:
+            options[index + 1] = str(find_config(options[index + 1]))
+    return options
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -32,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     register()
     # The zoo's scripts read sys.argv themselves; restore it so that in-process callers see no change.
     saved_argv = sys.argv
-    sys.argv = [f"{PROG} {args.script}", *args.options]
+    sys.argv = [f"{PROG} {args.script}", *_shipped_config_paths(args.options)]
     try:
         SCRIPTS[args.script]()
     finally:

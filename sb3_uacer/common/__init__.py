@@ -1,0 +1,1 @@
+"""What UACERSAC and the adversarial methods share: Q aggregations, the vectorized ensemble, actor choice."""
