@@ -9,6 +9,7 @@ actions. Each model keeps its own replay buffer, filled only in its own phases.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import os
 import random
@@ -38,6 +39,8 @@ from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, Protagon
 
 LATEST = "LATEST"
 """File in a checkpoint folder naming the newest complete checkpoint."""
+DEFAULT_LOG_FORMATS = ("csv", "tensorboard") if importlib.util.find_spec("tensorboard") else ("csv",)
+"""The loggers' formats: tensorboard is optional, as in SB3 (``pip install tensorboard``)."""
 
 CHECKPOINT_FORMAT = 2
 """Version of the checkpoint layout: 1 pickled the replay buffers (SB3's ``save_replay_buffer``),
@@ -149,7 +152,8 @@ class AdversarialTrainer:
     :param log_folder: one logger per model for the whole run, in ``log_folder/<agent>/``. A model's
         own ``tensorboard_log`` adds TensorBoard files in ``tensorboard_log/<agent>_<n>/`` (SB3's
         layout) and its ``verbose >= 1`` the table on stdout, as SB3 would do for it
-    :param log_formats: SB3 logger formats when ``log_folder`` is given
+    :param log_formats: SB3 logger formats when ``log_folder`` is given; default csv, and tensorboard
+        where it is installed (an optional dependency, as in SB3)
     :param seed: seeds the env resets of every phase (with the iteration and the agent), which
         makes runs, and resumed runs, reproducible on the CPU; ``None``: unseeded resets
     :param progress_bar: one progress bar over the iterations
@@ -170,7 +174,7 @@ class AdversarialTrainer:
         callbacks: Sequence[IterationCallback] = (),
         deterministic_opponent: bool = False,
         log_folder: str | os.PathLike | None = None,
-        log_formats: Sequence[str] = ("csv", "tensorboard"),
+        log_formats: Sequence[str] = DEFAULT_LOG_FORMATS,
         seed: int | None = None,
         progress_bar: bool = False,
         verbose: int = 0,
@@ -458,6 +462,7 @@ class AdversarialTrainer:
             ``progress_bar`` and ``verbose`` are the run's unless given, and so are its iteration
             callbacks that have ``resume_kwargs()`` (``CheckpointEveryIterations``) unless
             ``callbacks`` is given; the others (e.g. ``RobustnessEvalCallback``) must be passed again
+
         The models' zip files hold pickles (SB3's format), as do the replay buffers of format-1
         checkpoints: load only checkpoints you trust.
         """

@@ -18,9 +18,17 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from dm_control import suite
-from dm_control.rl import control
 from gymnasium import spaces
+
+from sb3_uacer.common.optional import missing_extra
+
+try:
+    from dm_control import suite
+    from dm_control.rl import control
+except ModuleNotFoundError as error:
+    raise missing_extra(
+        error, "dm-control", "The dm_control tasks (WalkerRun, CartpoleSwingupSparse, ...)"
+    ) from error
 
 from sb3_uacer.envs.core import Step
 from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages

@@ -8,7 +8,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.mujoco import MujocoEnv
+
+from sb3_uacer.common.optional import missing_extra
+
+try:
+    import mujoco  # noqa: F401  (first: gymnasium's own error for it names gymnasium's extra, not ours)
+    from gymnasium.envs.mujoco import MujocoEnv
+except ModuleNotFoundError as error:
+    raise missing_extra(error, "mujoco", "The Gymnasium MuJoCo tasks (Hopper, Walker2d, ...)") from error
 
 from sb3_uacer.envs.core import Step
 from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages

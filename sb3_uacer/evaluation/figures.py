@@ -13,12 +13,17 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from matplotlib.colors import Normalize
-from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
+from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.envs import RobustnessGrid
 from sb3_uacer.evaluation.metrics import confidence_band
+
+try:
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+except ModuleNotFoundError as error:
+    raise missing_extra(error, "plots", "The figures (sb3_uacer.evaluation.figures)") from error
 
 _PANEL_INCHES = 3.2
 

@@ -22,30 +22,27 @@ Written to ``out_dir``: ``curves_<task>``, ``heatmaps_<task>`` and ``k_analysis_
 ``.png`` and ``.pdf``); ``stability``, ``robustness`` (the final robustness number) and ``worst_case``
 tables (each ``.md`` and ``.tex``); ``summary.json`` (every number, per task and method); ``report.md``
 (the Markdown tables, the figure list and notes). Missing pieces (no worst-case file, one seed, a seed
-with too few evaluations, an unreadable file) leave a note and skip only what they affect. Results
-measured differently are refused, naming the difference: worst-case returns of different
-protocols (attacker, M, episodes, deterministic; not the per-run seed), and robustness records
-with different episodes per point, action choice or perturbation protocol (or, within a task, grid).
+with too few evaluations, an unreadable file, no matplotlib for the figures) leave a note and skip only
+what they affect. Results measured differently are refused, naming the difference: worst-case returns
+of different protocols (attacker, M, episodes, deterministic; not the per-run seed), and robustness
+records with different episodes per point, action choice or perturbation protocol (or, within a task,
+grid).
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from sb3_uacer.evaluation.figures import (
-    plot_ensemble_size,
-    plot_heatmaps,
-    plot_robustness_curves,
-    save_figure,
-)
 from sb3_uacer.evaluation.metrics import MeanSE, mean_se, training_stability
 from sb3_uacer.evaluation.robustness import RobustnessRecord, load_robustness_record
 from sb3_uacer.evaluation.tables import Cells, latex_table, markdown_table
@@ -255,9 +252,15 @@ def report(
     stability: dict[str, dict[str, MeanSE]] = defaultdict(dict)
     final: dict[str, dict[str, MeanSE]] = defaultdict(dict)
     worst_case: dict[str, dict[str, MeanSE]] = defaultdict(dict)
+    try:
+        plotting = importlib.import_module("sb3_uacer.evaluation.figures")
+    except ModuleNotFoundError as error:
+        notes.append(f"no figures: {error}")
+        plotting = None
     for task, task_runs in sorted(by_task.items()):
         method_runs = {method: task_runs[method] for method in order if method in task_runs}
-        _task_figures(task, method_runs, out_dir, result)
+        if plotting is not None:
+            _task_figures(plotting, task, method_runs, out_dir, result)
         for method, runs_here in method_runs.items():
             records = [run.record for run in runs_here if run.record is not None]
             if len(records) == 1:
@@ -336,8 +339,10 @@ def report(
     return result
 
 
-def _task_figures(task: str, method_runs: dict[str, list[Run]], out_dir: Path, result: Report) -> None:
-    """The curves, heat maps and K-analysis box plots of one task."""
+def _task_figures(
+    plotting: ModuleType, task: str, method_runs: dict[str, list[Run]], out_dir: Path, result: Report
+) -> None:
+    """The curves, heat maps and K-analysis box plots of one task (``plotting``: the figures module, which needs matplotlib)."""
     recorded = {
         method: [(run, run.record) for run in runs if run.record is not None]
         for method, runs in method_runs.items()
@@ -352,8 +357,10 @@ def _task_figures(task: str, method_runs: dict[str, list[Run]], out_dir: Path, r
         method: _aligned_curves([record for _, record in pairs], by_iteration)
         for method, pairs in recorded.items()
     }
-    figure = plot_robustness_curves(curves, title=task, xlabel="iteration" if by_iteration else "timesteps")
-    result.files += save_figure(figure, out_dir / f"curves_{task}")
+    figure = plotting.plot_robustness_curves(
+        curves, title=task, xlabel="iteration" if by_iteration else "timesteps"
+    )
+    result.files += plotting.save_figure(figure, out_dir / f"curves_{task}")
 
     grid = records[0].grid
     final_grids = {}
@@ -365,7 +372,9 @@ def _task_figures(task: str, method_runs: dict[str, list[Run]], out_dir: Path, r
             )
         if matching:
             final_grids[method] = np.mean(matching, axis=0)
-    result.files += save_figure(plot_heatmaps(final_grids, grid, title=task), out_dir / f"heatmaps_{task}")
+    result.files += plotting.save_figure(
+        plotting.plot_heatmaps(final_grids, grid, title=task), out_dir / f"heatmaps_{task}"
+    )
 
     families: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for pairs in recorded.values():
@@ -374,5 +383,5 @@ def _task_figures(task: str, method_runs: dict[str, list[Run]], out_dir: Path, r
                 families[run.family][run.n_critics].append(float(record.robustness[-1]))
     for family, by_size in sorted(families.items()):
         if len(by_size) >= 2:
-            figure = plot_ensemble_size(by_size, title=f"{task}: {family}")
-            result.files += save_figure(figure, out_dir / f"k_analysis_{task}_{family}")
+            figure = plotting.plot_ensemble_size(by_size, title=f"{task}: {family}")
+            result.files += plotting.save_figure(figure, out_dir / f"k_analysis_{task}_{family}")

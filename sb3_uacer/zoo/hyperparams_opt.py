@@ -10,7 +10,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import optuna
+from sb3_uacer.common.optional import missing_extra
+
+try:
+    import optuna
+except ModuleNotFoundError as error:
+    raise missing_extra(error, "zoo", "sb3_uacer.zoo (the zoo's -optimize search space)") from error
 
 NET_ARCHS: dict[str, list[int]] = {
     "small": [64, 64],

@@ -17,6 +17,7 @@ except ImportError as error:
     raise ImportError("sb3_uacer.zoo needs the RL Baselines3 Zoo: pip install 'sb3-uacer[zoo]'") from error
 
 import sb3_uacer.envs  # noqa: F401  (registers the sb3_uacer/... ids)
+from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.uacer_sac import UACERSAC
 from sb3_uacer.zoo.hyperparams_opt import convert_uacer_sac_params, sample_uacer_sac_params
 
@@ -32,7 +33,10 @@ def register() -> None:
     """
     # Imported here, after sb3_uacer.envs (a module import above) has picked a headless OpenGL
     # backend: shimmy imports dm_control, which reads the backend once, when it is first imported.
-    import shimmy  # noqa: F401  (registers the dm_control/... ids)
+    try:
+        import shimmy  # noqa: F401  (registers the dm_control/... ids)
+    except ModuleNotFoundError as error:
+        raise missing_extra(error, "zoo", "The zoo's dm_control/... env ids") from error
 
     _add(rl_zoo3.ALGOS, UACERSAC, "rl_zoo3.ALGOS")
     _add(zoo_hyperparams_opt.HYPERPARAMS_SAMPLER, sample_uacer_sac_params, "HYPERPARAMS_SAMPLER")
