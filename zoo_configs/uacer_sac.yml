@@ -4,7 +4,7 @@
 #
 # Where each value comes from:
 #   [paper] the UACER paper's table "Algorithm hyperparameters" (QARL's shared settings);
-#   [qarl]  the public QARL code the paper's experiments were built on (NOTES.md section 2);
+#   [qarl]  the public QARL code the paper's experiments were built on (docs/reference.rst section 2);
 #   [zoo]   rl_zoo3's own hyperparams/sac.yml;
 #   [sb3]   the value is Stable-Baselines3's default, written out so that it is visible;
 #   [choice] decided here: no source fixes it.

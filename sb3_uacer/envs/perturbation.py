@@ -96,7 +96,7 @@ def _axis(start: float, stop: float, count: int = 11) -> tuple[float, ...]:
     return tuple(float(value) for value in np.linspace(start, stop, count))
 
 
-# NOTES.md section 4 (QARL's protocol); the Pendulum grid is this project's choice, +-50% of nominal.
+# docs/reference.rst section 4 (QARL's protocol); the Pendulum grid is this project's choice, +-50% of nominal.
 ROBUSTNESS_GRIDS: dict[str, RobustnessGrid] = {
     "CartpoleSwingupSparse": RobustnessGrid("mass:pole_1", _axis(0.05, 0.15), "mass:cart", _axis(0.5, 1.5)),
     "WalkerRun": RobustnessGrid("mass:torso", _axis(5.0, 15.0), "friction", _axis(0.1, 1.3)),

@@ -21,7 +21,7 @@ def training_stability(robustness: ArrayLike) -> float:
 
     ``mean over i of max(0, (R_i - R_{i+1}) / |R_i|) * 100`` over the n - 1 consecutive pairs: the paper
     says only "percentage decrease ... averaged over the entire training process", so this definition is
-    the project's choice (NOTES.md section 4). Increases count as 0, so a non-decreasing sequence scores 0;
+    the project's choice (docs/reference.rst section 4). Increases count as 0, so a non-decreasing sequence scores 0;
     lower is more stable.
 
     A pair with ``R_i = 0`` counts 0 when ``R_{i+1} >= 0`` (no decrease) and ``inf`` when ``R_{i+1} < 0``

@@ -110,6 +110,9 @@ class UACERPolicy(ActorChoicePolicy):
     :param critic_activations: the per-critic activation names (K lists of one name per hidden
         layer); ``None`` draws them when ``diversity`` is on
     :param init_noise: spread of the per-critic initialisation scale when ``diversity`` is on
+    :param optimizer_kwargs: default ``{"fused": True}`` with ``th.optim.Adam`` (one kernel per
+        optimizer step; on CPU since torch 2.4), where SB3's policies use ``{}``; pass ``{}`` for SB3's
+
     Other parameters are those of ``ActorChoicePolicy`` (the actor's class and optimiser) and SB3's
     ``SACPolicy``.
     """

@@ -13,7 +13,7 @@
 # (1 - 5e-5)^(t / 2) is protagonist.policy_kwargs.actor_optimizer_kwargs.noise_time_scale: 0.5.
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
-# (QARL's shared settings) and QARL's code (NOTES.md section 2): 200 iterations x 5 episodes per
+# (QARL's shared settings) and QARL's code (docs/reference.rst section 2): 200 iterations x 5 episodes per
 # agent, 3 x 256, actor lr 1e-4, critic and temperature lr 3e-4, initial temperature 5e-3, batch
 # 256, tau 5e-3, buffer 1e6, gamma 0.99, updates from 3000 transitions, actor updates from 5000,
 # one gradient step per 3 env steps, acting with the policy from the first step.
