@@ -10,16 +10,16 @@ from __future__ import annotations
 
 from typing import Any
 
-try:
-    import rl_zoo3
-    import rl_zoo3.hyperparams_opt as zoo_hyperparams_opt
-except ImportError as error:
-    raise ImportError("sb3_uacer.zoo needs the RL Baselines3 Zoo: pip install 'sb3-uacer[zoo]'") from error
-
 import sb3_uacer.envs  # noqa: F401  (registers the sb3_uacer/... ids)
 from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.uacer_sac import UACERSAC
 from sb3_uacer.zoo.hyperparams_opt import convert_uacer_sac_params, sample_uacer_sac_params
+
+try:
+    import rl_zoo3
+    import rl_zoo3.hyperparams_opt as zoo_hyperparams_opt
+except ModuleNotFoundError as error:
+    raise missing_extra(error, "zoo", "sb3_uacer.zoo (the RL Baselines3 Zoo integration)") from error
 
 ALGO_NAME = "uacer_sac"
 """The name of UACERSAC in the zoo (``--algo uacer_sac``, ``logs/uacer_sac/...``)."""
