@@ -126,7 +126,6 @@ def _block(monkeypatch: pytest.MonkeyPatch, dependency: str, *modules: str) -> N
         ("matplotlib", "sb3_uacer.evaluation.figures", "plots"),
         ("optuna", "sb3_uacer.zoo.hyperparams_opt", "zoo"),
         ("rl_zoo3", "sb3_uacer.zoo.__main__", "zoo"),
-        ("shimmy", "sb3_uacer.zoo.registration", "zoo"),
     ],
 )
 def test_a_missing_optional_dependency_names_its_extra(
@@ -137,6 +136,14 @@ def test_a_missing_optional_dependency_names_its_extra(
         ModuleNotFoundError, match=rf"need {dependency}, .*pip install 'sb3-uacer\[{extra}\]'"
     ):
         __import__(module)
+
+
+def test_the_zoo_registration_without_shimmy_names_the_zoo_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    _block(monkeypatch, "shimmy", *ZOO_MODULES)
+    from sb3_uacer.zoo.registration import register
+
+    with pytest.raises(ModuleNotFoundError, match=r"need shimmy, .*pip install 'sb3-uacer\[zoo\]'"):
+        register()
 
 
 def test_the_report_writes_its_tables_without_matplotlib(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 def missing_extra(error: ModuleNotFoundError, extra: str, purpose: str) -> ModuleNotFoundError:
     """The error to raise instead of ``error``: ``purpose`` needs a module that ``sb3-uacer[extra]`` installs."""
+    package = (error.name or "a module").partition(".")[0]
     return ModuleNotFoundError(
-        f"{purpose} need {error.name}, which is not installed: pip install 'sb3-uacer[{extra}]'",
-        name=error.name,
+        f"{purpose} need {package}, which is not installed: pip install 'sb3-uacer[{extra}]'", name=package
     )
