@@ -138,6 +138,16 @@ def test_a_missing_optional_dependency_names_its_extra(
         __import__(module)
 
 
+def test_the_command_line_and_pendulum_videos_need_no_mujoco(monkeypatch: pytest.MonkeyPatch) -> None:
+    _block(monkeypatch, "mujoco", "sb3_uacer.evaluation.video", "sb3_uacer.video", "sb3_uacer.__main__")
+    monkeypatch.delitem(sys.modules, "sb3_uacer.envs.mujoco_base", raising=False)
+    import sb3_uacer.__main__  # noqa: F401
+    from sb3_uacer.envs import make_shared_env
+    from sb3_uacer.evaluation.video import PendulumFrames, frame_renderer
+
+    assert isinstance(frame_renderer(make_shared_env("Pendulum"), 32, 32), PendulumFrames)
+
+
 def test_the_zoo_registration_without_shimmy_names_the_zoo_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     _block(monkeypatch, "shimmy", *ZOO_MODULES)
     from sb3_uacer.zoo.registration import register

@@ -13,17 +13,24 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-import mujoco
 import numpy as np
 
 from sb3_uacer.envs import AdversarialEnv
-from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv
 from sb3_uacer.envs.pendulum import AdversarialPendulumEnv
 from sb3_uacer.envs.temperature import TemperatureEnv
+
+try:
+    import mujoco
+except ModuleNotFoundError:  # a core install (no MuJoCo extra): Pendulum's frames need no MuJoCo
+    mujoco = None
+
+if TYPE_CHECKING:
+    from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv
 
 ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
 ARROW_RGB = (230, 26, 26)
@@ -217,7 +224,8 @@ def _arrow(draw: Any, start: tuple[float, float], end: tuple[float, float], widt
 def frame_renderer(env: AdversarialEnv, width: int, height: int) -> FrameRenderer:
     """The frame renderer of ``env``'s task (through QARL's ``TemperatureEnv``)."""
     task = env.env if isinstance(env, TemperatureEnv) else env
-    if isinstance(task, MujocoAdversarialEnv):
+    mujoco_base = sys.modules.get("sb3_uacer.envs.mujoco_base")  # imported once a MuJoCo task is made
+    if mujoco_base is not None and isinstance(task, mujoco_base.MujocoAdversarialEnv):
         return MujocoFrames(task, width, height)
     if isinstance(task, AdversarialPendulumEnv):
         return PendulumFrames(task, width, height)
