@@ -1,21 +1,37 @@
-"""The adversarial methods with UACER agents learn the cheap adversarial task (Pendulum).
+"""The adversarial methods with UACER agents learn the cheap adversarial task (Pendulum), and the
+adversaries they train hurt.
 
-Both tests: 15 iterations x 1 episode of 200 steps per agent, K = 3, 2 x 64, lr 1e-3; the
-protagonist is evaluated over 5 deterministic episodes against its trained adversary and compared
-with a uniformly random protagonist against the same adversary. The threshold -1000 fails when
-either side's learning is broken.
-- RARL: seed 0 -359 (seed 1 -721), random about -1490.
-- QARL (adversary temperature from the observation, teacher bound -400, evaluation at temperature
-  0): seed 1 -285 (seed 0 -831), random -1432 / -1578.
+Each run: 15 iterations x 1 episode of 200 steps per agent, K = 3, 2 x 64, lr 1e-3 (one run per
+method, shared by its tests). The protagonist is evaluated over 5 deterministic episodes: against
+its trained adversary (beating a uniformly random protagonist there, -1000 vs below -1200, fails
+when either side's learning is broken), and with no force (the zero-force return), which the
+trained adversary must lower by ``MARGIN``. ``benchmarks/adversary_margin.py`` runs exactly these
+functions over seeds 0-4 (``benchmarks/adversary_margin.md``): margins RARL 86-365 (median 328;
+seed 0: 241), QARL 48-699 (median 70; seed 1: 48); the thresholds are about half the smallest.
+A worst-case adversary trained afresh for 5 episodes does not reliably hurt (median margin -2
+over the same seeds, see the benchmark), so no test here asks it to.
 """
 
+from __future__ import annotations
+
 import numpy as np
+import pytest
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import QARL
 from sb3_uacer.envs import AdversaryView, ProtagonistView, make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
+from sb3_uacer.evaluation.worst_case import evaluate_against
+
+SETTINGS = dict(learning_rate=1e-3, learning_starts=200, policy_kwargs=dict(net_arch=[64, 64], n_critics=3))
+N_ITERATIONS = 15
+EVAL_EPISODES = 5
+EVAL_SEED = 100
+RARL_SEED = 0
+QARL_SEED = 1
+MARGIN = {"rarl": 40.0, "qarl": 20.0}
+"""How far below the zero-force return the adversary must push the protagonist (see the docstring)."""
 
 
 class RandomProtagonist:
@@ -26,49 +42,82 @@ class RandomProtagonist:
         return self.rng.uniform(-2, 2, size=(len(obs), 1)).astype(np.float32), None
 
 
-def mean_return(policy, env: ProtagonistView) -> float:
-    env.reset(seed=100)
-    mean, _ = evaluate_policy(policy, env, n_eval_episodes=5, deterministic=True, warn=False)
+def random_return(task, adversary: UACERSAC) -> float:
+    env = ProtagonistView(task, opponent=adversary, deterministic=True)
+    env.reset(seed=EVAL_SEED)
+    mean, _ = evaluate_policy(RandomProtagonist(), env, n_eval_episodes=EVAL_EPISODES, warn=False)
     return float(mean)
 
 
-def test_rarl_protagonist_beats_a_random_one_against_the_trained_adversary() -> None:
-    settings = dict(
-        learning_rate=1e-3, learning_starts=200, policy_kwargs=dict(net_arch=[64, 64], n_critics=3)
-    )
-    protagonist = UACERSAC("MlpPolicy", ProtagonistView("Pendulum"), seed=0, **settings)
-    adversary = UACERSAC("MlpPolicy", AdversaryView("Pendulum"), seed=100, **settings)
-    AdversarialTrainer(protagonist, adversary, n_iterations=15, episodes_per_agent=1, seed=0).learn()
-
-    against_adversary = ProtagonistView("Pendulum", opponent=adversary, deterministic=True)
-    trained = mean_return(protagonist, against_adversary)
-    random = mean_return(RandomProtagonist(), against_adversary)
-    assert random < -1200
-    assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
+def mean_return(protagonist: UACERSAC, task, adversary: UACERSAC | None) -> float:
+    """The protagonist's deterministic return against ``adversary`` (``None``: no force)."""
+    return evaluate_against(
+        protagonist, task, adversary, n_episodes=EVAL_EPISODES, seed=EVAL_SEED
+    ).mean_return
 
 
 def temperature_pendulum() -> TemperatureEnv:
-    return TemperatureEnv(make_shared_env("Pendulum"))
+    return TemperatureEnv(make_shared_env("Pendulum"))  # evaluation: temperature 0
 
 
-def test_qarl_uacer_protagonist_beats_a_random_one_against_the_trained_adversary() -> None:
-    settings = dict(
-        learning_rate=1e-3, learning_starts=200, policy_kwargs=dict(net_arch=[64, 64], n_critics=3)
-    )
-    protagonist = UACERSAC("MlpPolicy", ProtagonistView(temperature_pendulum), seed=1, **settings)
+def train_rarl(seed: int) -> tuple[UACERSAC, UACERSAC]:
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView("Pendulum"), seed=seed, **SETTINGS)
+    adversary = UACERSAC("MlpPolicy", AdversaryView("Pendulum"), seed=seed + 100, **SETTINGS)
+    AdversarialTrainer(
+        protagonist, adversary, n_iterations=N_ITERATIONS, episodes_per_agent=1, seed=seed
+    ).learn()
+    return protagonist, adversary
+
+
+def train_qarl(seed: int) -> tuple[UACERSAC, UACERSAC, QARL]:
+    """QARL: the adversary's temperature from the observation, teacher bound -400."""
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView(temperature_pendulum), seed=seed, **SETTINGS)
     adversary = UACERSAC(
-        "MlpPolicy", AdversaryView(temperature_pendulum), seed=101, ent_coef="observation", **settings
+        "MlpPolicy", AdversaryView(temperature_pendulum), seed=seed + 100, ent_coef="observation", **SETTINGS
     )
     method = QARL(performance_lower_bound=-400.0)
     AdversarialTrainer(
-        protagonist, adversary, method=method, n_iterations=15, episodes_per_agent=1, seed=0
+        protagonist, adversary, method=method, n_iterations=N_ITERATIONS, episodes_per_agent=1, seed=seed
     ).learn()
+    return protagonist, adversary, method
 
-    against_adversary = ProtagonistView(
-        temperature_pendulum, opponent=adversary, deterministic=True
-    )  # temperature 0
-    trained = mean_return(protagonist, against_adversary)
-    random = mean_return(RandomProtagonist(), against_adversary)
+
+@pytest.fixture(scope="module")
+def rarl() -> tuple[UACERSAC, UACERSAC]:
+    return train_rarl(RARL_SEED)
+
+
+@pytest.fixture(scope="module")
+def qarl() -> tuple[UACERSAC, UACERSAC, QARL]:
+    return train_qarl(QARL_SEED)
+
+
+def test_rarl_protagonist_beats_a_random_one_against_the_trained_adversary(rarl) -> None:
+    protagonist, adversary = rarl
+    trained = mean_return(protagonist, "Pendulum", adversary)
+    random = random_return("Pendulum", adversary)
     assert random < -1200
     assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
-    assert method.teacher.num_records == 30  # both phases: 2 x 15
+
+
+def test_rarl_adversary_lowers_the_frozen_protagonists_return(rarl) -> None:
+    protagonist, adversary = rarl
+    zero_force = mean_return(protagonist, "Pendulum", None)
+    pushed = mean_return(protagonist, "Pendulum", adversary)
+    assert pushed < zero_force - MARGIN["rarl"], f"pushed {pushed:.0f} vs zero force {zero_force:.0f}"
+
+
+def test_qarl_uacer_protagonist_beats_a_random_one_against_the_trained_adversary(qarl) -> None:
+    protagonist, adversary, method = qarl
+    trained = mean_return(protagonist, temperature_pendulum, adversary)
+    random = random_return(temperature_pendulum, adversary)
+    assert random < -1200
+    assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
+    assert method.teacher.num_records == 2 * N_ITERATIONS  # both phases' episodes
+
+
+def test_qarl_adversary_lowers_the_frozen_protagonists_return(qarl) -> None:
+    protagonist, adversary, _ = qarl
+    zero_force = mean_return(protagonist, temperature_pendulum, None)
+    pushed = mean_return(protagonist, temperature_pendulum, adversary)
+    assert pushed < zero_force - MARGIN["qarl"], f"pushed {pushed:.0f} vs zero force {zero_force:.0f}"
