@@ -45,6 +45,7 @@ def worst_case_return(tests: ModuleType, protagonist: object, seed: int) -> floa
         n_eval_episodes=tests.EVAL_EPISODES,
         make_adversary=lambda env: UACERSAC("MlpPolicy", env, seed=seed + 200, **tests.SETTINGS),
         seed=tests.EVAL_SEED,
+        deterministic=True,  # as the zero-force evaluation
     )
     return result.mean_return
 
