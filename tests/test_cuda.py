@@ -62,6 +62,42 @@ def test_cuda_gradient_steps_equal_cpu_ones(cuda_env: dict[str, str]) -> None:
         assert cuda["logged"][key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
 
 
+BF16_ON_CUDA = """
+import torch as th
+from sb3_uacer import UACERSAC
+from sb3_uacer.common.precision import bf16_unsupported_reason
+from sb3_uacer.common.torch_layers import EnsembleMLP
+
+reason = bf16_unsupported_reason("cuda")
+if reason is not None:
+    print("SKIP", reason)
+    raise SystemExit
+th.manual_seed(0)
+activations = [["relu", "elu"], ["elu", "leaky_relu"], ["leaky_relu", "relu"]]
+fp32 = EnsembleMLP(3, 6, [64, 64], activations=activations, diverse_init=True).cuda()
+bf16 = EnsembleMLP(3, 6, [64, 64], activations=activations, compute_dtype=th.bfloat16).cuda()
+bf16.load_state_dict(fp32.state_dict())
+x = th.randn(128, 6, device="cuda")
+out32, out16 = fp32(x), bf16(x)
+assert out16.dtype == th.float32 and 0 < (out16 - out32).abs().max() < 0.02 * out32.abs().max()
+model = UACERSAC("MlpPolicy", "Pendulum-v1", learning_starts=32, batch_size=32, seed=0, device="cuda",
+                 precision="bf16", policy_kwargs=dict(net_arch=[32, 32], n_critics=3))
+model.learn(64)
+assert model.critic.q_networks.out_bias.is_cuda and model.critic.q_networks.compute_dtype == th.bfloat16
+print("OK")
+"""
+
+
+def test_bf16_on_cuda_follows_fp32_and_trains(cuda_env: dict[str, str]) -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", BF16_ON_CUDA], env=cuda_env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr
+    if done.stdout.startswith("SKIP"):
+        pytest.skip(done.stdout.strip())
+    assert done.stdout.strip() == "OK"
+
+
 def one_step_runs() -> dict:
     """The same model, buffer and noise on the CPU and on CUDA, ``STEPS`` gradient steps each."""
     import torch as th

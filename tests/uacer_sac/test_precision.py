@@ -204,22 +204,6 @@ def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> Non
             assert th.equal(p, q), agent_name
 
 
-@pytest.mark.skipif(not th.cuda.is_available(), reason="needs a CUDA device")
-def test_bf16_on_cuda_follows_fp32() -> None:
-    reason = precision.bf16_unsupported_reason("cuda")
-    if reason is not None:
-        pytest.skip(reason)
-    th.manual_seed(0)
-    fp32 = EnsembleMLP(5, 6, [64, 64], activations=MIXED, diverse_init=True).cuda()
-    bf16 = EnsembleMLP(5, 6, [64, 64], activations=MIXED, compute_dtype=th.bfloat16).cuda()
-    bf16.load_state_dict(fp32.state_dict())
-    x = th.randn(128, 6, device="cuda")
-    assert (bf16(x) - fp32(x)).abs().max() < 0.02 * fp32(x).abs().max()
-    model = make_model(precision="bf16", device="cuda")
-    model.learn(64)
-    assert model.critic.q_networks.out_bias.is_cuda
-
-
 @pytest.mark.parametrize("dtype", [th.float32, th.bfloat16])
 def test_elu_without_expm1_is_elu_to_one_rounding(dtype: th.dtype) -> None:
     from sb3_uacer.common.torch_layers import _IN_PLACE
