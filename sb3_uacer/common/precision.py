@@ -40,10 +40,15 @@ def bf16_supported(device: th.device | str = "cpu") -> bool:
     return bf16_unsupported_reason(device) is None
 
 
-def compute_dtype(precision: str, device: th.device | str) -> th.dtype:
-    """The dtype of ``precision`` on ``device``; raises if the name is unknown or the device lacks it."""
+def check_precision(precision: str) -> None:
+    """Raise if ``precision`` is not one of ``PRECISIONS`` (no hardware check: see ``compute_dtype``)."""
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
+
+
+def compute_dtype(precision: str, device: th.device | str) -> th.dtype:
+    """The dtype of ``precision`` on ``device``; raises if the name is unknown or the device lacks it."""
+    check_precision(precision)
     if precision == "bf16":
         reason = bf16_unsupported_reason(device)
         if reason is not None:

@@ -225,6 +225,11 @@ class EnsembleMLP(nn.Module):
         self._plans: dict[int, list[tuple[int, list[Runs]]]] = {}
         self.reset_parameters()
 
+    @property
+    def reduced_precision(self) -> bool:
+        """Whether the hidden layers compute in a dtype other than the weights' own."""
+        return self.compute_dtype not in (None, self.out_weight.dtype)
+
     def activation_runs(self, layer: int, start: int = 0, end: int | None = None) -> Runs:
         """The runs of equal activations of members ``start:end`` in one hidden layer."""
         end = self.n_members if end is None else end
@@ -241,8 +246,7 @@ class EnsembleMLP(nn.Module):
         and so they do for reduced-precision matmuls (oneDNN's bf16 kernels share out each matrix
         among the threads, and a second group would only double the small ops).
         """
-        reduced = self.compute_dtype not in (None, self.out_weight.dtype)
-        n_threads = th.get_num_threads() if device.type == "cpu" and not reduced else 1
+        n_threads = th.get_num_threads() if device.type == "cpu" and not self.reduced_precision else 1
         if n_threads not in self._plans:
             plan, start = [], 0
             for size in member_groups(self.n_members, n_threads):
@@ -295,9 +299,9 @@ class EnsembleMLP(nn.Module):
         if detach_weights:
             params = [p.detach() for p in params]
         n_hidden = len(self.weights)
-        dtype = self.compute_dtype
-        if n_hidden and dtype is not None and dtype != self.out_weight.dtype:
+        if n_hidden and self.reduced_precision:
             # each hidden weight cast once for all members; the output layer stays in full precision
+            dtype = self.compute_dtype
             params = [p.to(dtype) for p in params[: 2 * n_hidden]] + params[2 * n_hidden :]
             x = x.to(dtype)
         plan = self._plan(x.device)

@@ -17,7 +17,7 @@ from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
-from sb3_uacer.common.precision import PRECISIONS, compute_dtype
+from sb3_uacer.common.precision import check_precision, compute_dtype
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
@@ -114,8 +114,7 @@ class UACERSAC(SAC):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if precision not in PRECISIONS:
-            raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
+        check_precision(precision)
         self.precision = precision
         self.aggregation = make_aggregation(aggregation, **(aggregation_kwargs or {}))
         self.aggregation_kwargs = aggregation_kwargs
