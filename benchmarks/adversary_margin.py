@@ -3,10 +3,11 @@
 Runs exactly the training and evaluation functions of ``tests/adversarial/test_adversarial_learning.py``
 (RARL and QARL with UACER agents on Pendulum) for more seeds, so that the tests' margins are set
 from measured spreads rather than one lucky seed; it also trains a worst-case adversary (a fresh
-UACERSAC with the same settings, 5 episodes) against RARL's frozen protagonist. Each (method,
-seed) run is its own process with one torch thread.
+UACERSAC with the same settings, ``--worst-case-episodes`` episodes, the test's 15 by default)
+against RARL's frozen protagonist. Each (method, seed) run is its own process with one torch thread.
 
     python benchmarks/adversary_margin.py --seeds 0 1 2 3 4 --workers 2 --write benchmarks/adversary_margin.md
+    python benchmarks/adversary_margin.py --methods rarl --workers 1
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from types import ModuleType
 
 import numpy as np
 
-WORST_CASE_EPISODES = 5
 TESTS = Path(__file__).resolve().parent.parent / "tests" / "adversarial" / "test_adversarial_learning.py"
 
 
@@ -33,25 +33,8 @@ def learning_tests() -> ModuleType:
     return module
 
 
-def worst_case_return(tests: ModuleType, protagonist: object, seed: int) -> float:
-    from sb3_uacer import UACERSAC
-    from sb3_uacer.evaluation.worst_case import worst_case_evaluation
-
-    result, _ = worst_case_evaluation(
-        protagonist,
-        "Pendulum",
-        n_iterations=WORST_CASE_EPISODES,
-        episodes_per_iteration=1,
-        n_eval_episodes=tests.EVAL_EPISODES,
-        make_adversary=lambda env: UACERSAC("MlpPolicy", env, seed=seed + 200, **tests.SETTINGS),
-        seed=tests.EVAL_SEED,
-        deterministic=True,  # as the zero-force evaluation
-    )
-    return result.mean_return
-
-
-def run(job: tuple[str, int]) -> dict:
-    method, seed = job
+def run(job: tuple[str, int, int]) -> dict:
+    method, seed, worst_case_episodes = job
     import torch as th
 
     th.set_num_threads(1)
@@ -74,7 +57,7 @@ def run(job: tuple[str, int]) -> dict:
     }
     if method == "rarl":
         start = time.perf_counter()
-        result["worst_case"] = worst_case_return(tests, protagonist, seed)
+        result["worst_case"] = tests.worst_case_return(protagonist, seed, worst_case_episodes)
         result["worst_case_seconds"] = time.perf_counter() - start
     return result
 
@@ -82,11 +65,15 @@ def run(job: tuple[str, int]) -> dict:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--methods", nargs="+", choices=["rarl", "qarl"], default=["rarl", "qarl"])
+    parser.add_argument(
+        "--worst-case-episodes", type=int, default=15, help="the worst-case adversary's training episodes"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--write", help="write the Markdown results to this file")
     args = parser.parse_args(argv)
 
-    jobs = [(method, seed) for seed in args.seeds for method in ("rarl", "qarl")]
+    jobs = [(method, seed, args.worst_case_episodes) for seed in args.seeds for method in args.methods]
     wall = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
         results = pool.map(run, jobs, chunksize=1)
@@ -94,24 +81,27 @@ def main(argv: list[str] | None = None) -> None:
 
     lines = [
         "| method | seed | zero force | vs trained adversary | margin | vs worst case | worst-case margin "
-        "| random vs adversary | train s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| random vs adversary | train s | worst-case s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         worst = r.get("worst_case")
         worst_cells = "| - | - " if worst is None else f"| {worst:.0f} | {r['zero_force'] - worst:.0f} "
+        worst_seconds = f"{r['worst_case_seconds']:.0f}" if "worst_case_seconds" in r else "-"
         lines.append(
             f"| {r['method']} | {r['seed']} | {r['zero_force']:.0f} | {r['pushed']:.0f} | "
-            f"{r['zero_force'] - r['pushed']:.0f} {worst_cells}| {r['random']:.0f} | {r['train_seconds']:.0f} |"
+            f"{r['zero_force'] - r['pushed']:.0f} {worst_cells}| {r['random']:.0f} | {r['train_seconds']:.0f} | {worst_seconds} |"
         )
     summary = []
-    for method in ("rarl", "qarl"):
+    for method in args.methods:
         margins = [r["zero_force"] - r["pushed"] for r in results if r["method"] == method]
         summary.append(f"- {method}: margin min {min(margins):.0f}, median {np.median(margins):.0f}")
     worst_margins = [r["zero_force"] - r["worst_case"] for r in results if "worst_case" in r]
-    summary.append(
-        f"- worst case (rarl): margin min {min(worst_margins):.0f}, median {np.median(worst_margins):.0f}"
-    )
+    if worst_margins:
+        summary.append(
+            f"- worst case (rarl, {args.worst_case_episodes} episodes): margin min {min(worst_margins):.0f}, "
+            f"median {np.median(worst_margins):.0f}"
+        )
     table = "\n".join([*lines, "", *summary])
     print(table)
     if args.write:

@@ -8,8 +8,12 @@ when either side's learning is broken), and with no force (the zero-force return
 trained adversary must lower by ``MARGIN``. ``benchmarks/adversary_margin.py`` runs exactly these
 functions over seeds 0-4 (``benchmarks/adversary_margin.md``): margins RARL 86-365 (median 328;
 seed 0: 241), QARL 48-699 (median 70; seed 1: 48); the thresholds are about half the smallest.
-A worst-case adversary trained afresh for 5 episodes does not reliably hurt (median margin -2
-over the same seeds, see the benchmark), so no test here asks it to.
+
+The worst-case evaluation: a fresh adversary with the same settings, trained for
+``WORST_CASE_EPISODES`` episodes against RARL's frozen protagonist, must push it ``WORST_CASE_MARGIN``
+below its zero-force return. Trained for 5 episodes it did not reliably hurt (median margin -2);
+for 15 the margins over seeds 0-4 were 156-851 (median 588; seed 0: 588), so 75 is about half the
+smallest (``benchmarks/adversary_margin.md``).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import QARL
 from sb3_uacer.envs import AdversaryView, ProtagonistView, make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
-from sb3_uacer.evaluation.worst_case import evaluate_against
+from sb3_uacer.evaluation.worst_case import evaluate_against, worst_case_evaluation
 
 SETTINGS = dict(learning_rate=1e-3, learning_starts=200, policy_kwargs=dict(net_arch=[64, 64], n_critics=3))
 N_ITERATIONS = 15
@@ -32,6 +36,8 @@ RARL_SEED = 0
 QARL_SEED = 1
 MARGIN = {"rarl": 40.0, "qarl": 20.0}
 """How far below the zero-force return the adversary must push the protagonist (see the docstring)."""
+WORST_CASE_EPISODES = 15
+WORST_CASE_MARGIN = 75.0
 
 
 class RandomProtagonist:
@@ -54,6 +60,21 @@ def mean_return(protagonist: UACERSAC, task, adversary: UACERSAC | None) -> floa
     return evaluate_against(
         protagonist, task, adversary, n_episodes=EVAL_EPISODES, seed=EVAL_SEED
     ).mean_return
+
+
+def worst_case_return(protagonist: UACERSAC, seed: int, episodes: int = WORST_CASE_EPISODES) -> float:
+    """The protagonist's deterministic return against a fresh adversary trained ``episodes`` episodes."""
+    result, _ = worst_case_evaluation(
+        protagonist,
+        "Pendulum",
+        n_iterations=episodes,
+        episodes_per_iteration=1,
+        n_eval_episodes=EVAL_EPISODES,
+        make_adversary=lambda env: UACERSAC("MlpPolicy", env, seed=seed + 200, **SETTINGS),
+        seed=EVAL_SEED,
+        deterministic=True,  # as the zero-force return
+    )
+    return result.mean_return
 
 
 def temperature_pendulum() -> TemperatureEnv:
@@ -105,6 +126,13 @@ def test_rarl_adversary_lowers_the_frozen_protagonists_return(rarl) -> None:
     zero_force = mean_return(protagonist, "Pendulum", None)
     pushed = mean_return(protagonist, "Pendulum", adversary)
     assert pushed < zero_force - MARGIN["rarl"], f"pushed {pushed:.0f} vs zero force {zero_force:.0f}"
+
+
+def test_worst_case_adversary_lowers_the_trained_protagonists_return(rarl) -> None:
+    protagonist, _ = rarl
+    zero_force = mean_return(protagonist, "Pendulum", None)
+    worst = worst_case_return(protagonist, RARL_SEED)
+    assert worst < zero_force - WORST_CASE_MARGIN, f"worst case {worst:.0f} vs zero force {zero_force:.0f}"
 
 
 def test_qarl_uacer_protagonist_beats_a_random_one_against_the_trained_adversary(qarl) -> None:
