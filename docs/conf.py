@@ -5,7 +5,7 @@ import sys
 
 sys.path.insert(0, os.path.abspath(".."))
 
-import sb3_uacer  # noqa: E402
+import sb3_uacer
 
 project = "sb3-uacer"
 author = "The sb3-uacer contributors"
