@@ -1,8 +1,8 @@
 # The small reproduction study (issue 8): what this 2-core machine can run in under 3 hours.
 #
 #   python -m sb3_uacer sweep --config benchmarks/study_small.yml
-#   ls -d runs/study_small/*/*/seed_* | xargs -P 2 -I RUN python -m sb3_uacer worst-case RUN -M 5 \
-#       --episodes-per-iteration 2 --eval-episodes 20 --threads 1
+#   ls -d runs/study_small/*/*/seed_* | xargs -P 2 -I RUN python -m sb3_uacer worst-case RUN -M 10 \
+#       --episodes-per-iteration 5 --eval-episodes 20 --threads 1
 #   python -m sb3_uacer report runs/study_small -o benchmarks/results/study_small
 #
 # Results, wall-clock and what they show: benchmarks/results/study_small.md
