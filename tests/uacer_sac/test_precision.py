@@ -17,7 +17,17 @@ from sb3_uacer.common.torch_layers import EnsembleMLP, MixedPrecisionSequential
 
 MIXED = [["relu", "elu"], ["elu", "leaky_relu"], ["leaky_relu", "relu"], ["elu", "elu"], ["relu", "relu"]]
 NO_BF16 = precision.bf16_unsupported_reason("cpu")
-needs_bf16 = pytest.mark.skipif(NO_BF16 is not None, reason=f"no native bf16: {NO_BF16}")
+
+
+@pytest.fixture
+def bf16_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Let ``precision="bf16"`` run on a CPU without native bf16 (torch then emulates the matmuls).
+
+    The package refuses emulated bf16 because it is slower than fp32; these tests check what it
+    computes, not how fast, so they run on every CI machine instead of skipping.
+    """
+    if NO_BF16 is not None:
+        monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": None)
 
 
 def make_model(**kwargs: Any) -> UACERSAC:
@@ -118,7 +128,7 @@ HIDDEN_LAYER_OPS = {
 }  # fmt: skip
 
 
-@needs_bf16
+@pytest.mark.usefixtures("bf16_cpu")
 def test_bf16_only_in_the_hidden_layers_and_fp32_everywhere_else() -> None:
     model = make_model(precision="bf16")
     model.learn(64)
@@ -149,7 +159,7 @@ def test_bf16_only_in_the_hidden_layers_and_fp32_everywhere_else() -> None:
     assert logged["train/q_target_std"] > 0
 
 
-@needs_bf16
+@pytest.mark.usefixtures("bf16_cpu")
 def test_bf16_is_saved_overridable_on_load_and_keeps_learning(tmp_path: Path) -> None:
     model = make_model(precision="bf16")
     model.learn(64)
@@ -175,9 +185,9 @@ class StopAfterTwo(IterationCallback):
         return iteration < 2
 
 
-@needs_bf16
+@pytest.mark.usefixtures("bf16_cpu")
 def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> None:
-    """oneDNN's bf16 kernels are deterministic on the CPU: a resumed run equals a straight one bit for bit."""
+    """CPU bf16 matmuls (oneDNN's, or torch's emulation) are deterministic: a resumed run equals a straight one bit for bit."""
     agent = {"learning_starts": 15, "batch_size": 8, "precision": "bf16", "policy_kwargs": {"net_arch": [8]}}
     settings = {
         "method": "rarl",
@@ -217,7 +227,7 @@ def test_elu_without_expm1_is_elu_to_one_rounding(dtype: th.dtype) -> None:
     assert th.equal(out[x > 0], x[x > 0])
 
 
-@needs_bf16
+@pytest.mark.usefixtures("bf16_cpu")
 def test_the_zoo_and_the_adversarial_cli_take_the_precision(tmp_path: Path) -> None:
     from sb3_uacer.__main__ import main as cli
     from sb3_uacer.zoo.__main__ import main as zoo
