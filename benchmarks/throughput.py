@@ -8,7 +8,9 @@ its ratio to SB3 SAC with the same number of critics.
     python benchmarks/throughput.py --threads 1 --ks 2 5 --precision fp32 bf16
 
 ``--precision`` lists UACERSAC's precisions to time; SB3's SAC is always fp32, the baseline of every
-ratio.
+ratio. ``--train-only`` times single gradient steps (``train(1, batch_size)``) instead, interleaved
+ten at a time across the configurations: on a VM whose host load drifts within a round, the
+per-step medians and quartiles compare the code more steadily than env steps/s do.
 """
 
 from __future__ import annotations
@@ -75,6 +77,62 @@ def cpu_model() -> str:
     return f"{model} ({' '.join(wanted) or 'no avx512f/bf16/amx flags'})"
 
 
+def time_env_steps(models: list[BaseAlgorithm], rounds: int, steps: int) -> list[list[float]]:
+    """Per model, its env steps/s in each round of ``steps`` env steps of ``learn()``."""
+    rates: list[list[float]] = [[] for _ in models]
+    for round_ in range(rounds):
+        for i, model in enumerate(models):
+            start = time.perf_counter()
+            model.learn(steps, reset_num_timesteps=False)
+            rates[i].append(steps / (time.perf_counter() - start))
+        print(f"round {round_ + 1}/{rounds} done", file=sys.stderr)
+    return rates
+
+
+def time_gradient_steps(
+    models: list[BaseAlgorithm], rounds: int, steps: int, batch_size: int, block: int = 10
+) -> list[list[float]]:
+    """Per model, the milliseconds of each of ``rounds x steps`` gradient steps, ``block`` at a time in turn."""
+    times: list[list[float]] = [[] for _ in models]
+    for round_ in range(rounds):
+        for first in range(0, steps, block):
+            for i, model in enumerate(models):
+                for _ in range(min(block, steps - first)):
+                    start = time.perf_counter()
+                    model.train(1, batch_size)
+                    times[i].append(1000 * (time.perf_counter() - start))
+        print(f"round {round_ + 1}/{rounds} done", file=sys.stderr)
+    return times
+
+
+def env_steps_rows(runs: list[Config], rates: list[list[float]]) -> list[str]:
+    medians = [statistics.median(r) for r in rates]
+    baseline = {config.k: medians[i] for i, config in enumerate(runs) if config.algo is SAC}
+    rows = [
+        "| configuration | env steps/s (median) | ms/step | ratio to SB3 SAC, same K |",
+        "|---|---|---|---|",
+    ]
+    for config, median in zip(runs, medians, strict=True):
+        rows.append(
+            f"| {config.name} | {median:.1f} | {1000 / median:.1f} | {median / baseline[config.k]:.2f}x |"
+        )
+    return rows
+
+
+def train_only_rows(runs: list[Config], times: list[list[float]]) -> list[str]:
+    quartiles = [statistics.quantiles(t, n=4) for t in times]  # (p25, median, p75)
+    baseline = {config.k: quartiles[i][1] for i, config in enumerate(runs) if config.algo is SAC}
+    rows = [
+        "| configuration | ms per gradient step (median) | p25-p75 | ratio to SB3 SAC, same K |",
+        "|---|---|---|---|",
+    ]
+    for config, (p25, median, p75) in zip(runs, quartiles, strict=True):
+        rows.append(
+            f"| {config.name} | {median:.1f} | {p25:.1f}-{p75:.1f} | {baseline[config.k] / median:.2f}x |"
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="Pendulum-v1")
@@ -85,6 +143,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"])
+    parser.add_argument("--train-only", action="store_true", help="time gradient steps alone (see above)")
     parser.add_argument("--write", help="write the Markdown table to this file")
     args = parser.parse_args(argv)
 
@@ -95,28 +154,16 @@ def main(argv: list[str] | None = None) -> None:
         model = config.build(args.env, args.batch_size, seed=0, device=args.device)
         model.learn(args.batch_size + 20)  # fill the buffer past learning_starts; warm up the kernels
         models.append(model)
-    rates: list[list[float]] = [[] for _ in runs]
-    for round_ in range(args.rounds):
-        for i, model in enumerate(models):
-            start = time.perf_counter()
-            model.learn(args.steps, reset_num_timesteps=False)
-            rates[i].append(args.steps / (time.perf_counter() - start))
-        print(f"round {round_ + 1}/{args.rounds} done", file=sys.stderr)
-
-    medians = [statistics.median(r) for r in rates]
-    baseline = {config.k: medians[i] for i, config in enumerate(runs) if config.algo is SAC}
-    lines = [
+    header = (
         f"env {args.env}, net 3 x 256, batch {args.batch_size}, {args.threads} torch threads, device "
-        f"{args.device}, {args.rounds} rounds x {args.steps} steps, torch {th.__version__}, "
-        f"{cpu_model()}",
-        "",
-        "| configuration | env steps/s (median) | ms/step | ratio to SB3 SAC, same K |",
-        "|---|---|---|---|",
-    ]
-    for config, median in zip(runs, medians, strict=True):
-        lines.append(
-            f"| {config.name} | {median:.1f} | {1000 / median:.1f} | {median / baseline[config.k]:.2f}x |"
-        )
+        f"{args.device}, {args.rounds} rounds x {args.steps} {'gradient' if args.train_only else 'env'} "
+        f"steps, torch {th.__version__}, {cpu_model()}"
+    )
+    if args.train_only:
+        times = time_gradient_steps(models, args.rounds, args.steps, args.batch_size)
+        lines = [header, "", *train_only_rows(runs, times)]
+    else:
+        lines = [header, "", *env_steps_rows(runs, time_env_steps(models, args.rounds, args.steps))]
     table = "\n".join(lines)
     print(table)
     if args.write:
