@@ -3,8 +3,9 @@
 Runs exactly the training and evaluation functions of ``tests/adversarial/test_adversarial_learning.py``
 (RARL and QARL with UACER agents on Pendulum) for more seeds, so that the tests' margins are set
 from measured spreads rather than one lucky seed; it also trains a worst-case adversary (a fresh
-UACERSAC with the same settings, ``--worst-case-episodes`` episodes, the test's 15 by default)
-against RARL's frozen protagonist. Each (method, seed) run is its own process with one torch thread.
+UACERSAC with the same settings, for ``--worst-case-episodes`` episodes, by default the test's
+``WORST_CASE_EPISODES``) against RARL's frozen protagonist. Each (method, seed) run is its own
+process with one torch thread.
 
     python benchmarks/adversary_margin.py --seeds 0 1 2 3 4 --workers 2 --write benchmarks/adversary_margin.md
     python benchmarks/adversary_margin.py --methods rarl --workers 1
@@ -67,12 +68,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--methods", nargs="+", choices=["rarl", "qarl"], default=["rarl", "qarl"])
     parser.add_argument(
-        "--worst-case-episodes", type=int, default=15, help="the worst-case adversary's training episodes"
+        "--worst-case-episodes",
+        type=int,
+        help="the worst-case adversary's training episodes (default: the test's WORST_CASE_EPISODES)",
     )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--write", help="write the Markdown results to this file")
     args = parser.parse_args(argv)
 
+    if args.worst_case_episodes is None:
+        args.worst_case_episodes = learning_tests().WORST_CASE_EPISODES
     jobs = [(method, seed, args.worst_case_episodes) for seed in args.seeds for method in args.methods]
     wall = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
