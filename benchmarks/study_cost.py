@@ -4,8 +4,9 @@
     python benchmarks/study_cost.py --costs amx-bf16 benchmarks/study_paper.yml benchmarks/study_paper_k.yml
 
 Per run: gradient steps (per agent: (env steps - learning_starts) / train_freq) times the measured cost
-of one gradient step at the run's K and diversity, plus every env step (training and the robustness
-sweeps) at the measured rollout cost. The gradient-step costs are benchmarks/throughput.md's ms per env
+of one gradient step at the run's K and diversity, plus every training env step at the measured rollout
+cost and every robustness-sweep step at the sweep cost measured for the run's task and
+``evaluation.n_envs`` (``SWEEP_MS``). The gradient-step costs are benchmarks/throughput.md's ms per env
 step (one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated
 linearly in K between the measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
 (2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower), ``amx-fp32`` and
@@ -29,8 +30,15 @@ from sb3_uacer.sweep import load_study
 MEASURED_K = (2, 5, 10)
 ROLLOUT_MS = 1.5
 """ms per training env step outside the gradient step (PERFORMANCE.md: 1.3-1.7 ms)."""
-EVAL_MS = 0.9
-"""ms per robustness-sweep env step (predict + physics; 0.6 ms measured with 2 x 64 on cartpole)."""
+SWEEP_MS = {
+    "CartpoleSwingupSparse": {1: 0.594, 11: 0.196},
+    "WalkerRun": {1: 0.677, 11: 0.300},
+    "HopperHop": {1: 0.633, 11: 0.213},
+    "CheetahRun": {1: 0.568, 11: 0.149},
+}
+"""ms per robustness-sweep episode step (3 x 256 actor's predict + physics) by task and ``evaluation.n_envs``:
+``python benchmarks/sweep_throughput.py --rounds 5`` on one thread of a 2-core AMD EPYC (2026-12-17,
+benchmarks/sweep_throughput.md). The other costs are other machines': a mix, as an estimate."""
 ONE_THREAD = 1.47
 """1-thread / 2-thread time of a gradient step (PERFORMANCE.md: SB3 SAC 43.3 / 29.5 ms)."""
 
@@ -74,7 +82,14 @@ def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> t
     evaluation = config["evaluation"].get("every_iterations", 5)
     grid_points = 121
     eval_steps = (n_iterations // evaluation) * grid_points * horizon
-    ms = agents * (gradient_steps * gradient_ms + env_steps * ROLLOUT_MS) + eval_steps * EVAL_MS
+    n_envs = config["evaluation"].get("n_envs", 1)
+    if n_envs not in SWEEP_MS.get(task, {}):
+        raise SystemExit(
+            f"{config['source']}: no sweep cost measured for {task} with n_envs {n_envs}: see SWEEP_MS"
+        )
+    ms = (
+        agents * (gradient_steps * gradient_ms + env_steps * ROLLOUT_MS) + eval_steps * SWEEP_MS[task][n_envs]
+    )
     kind = f"{'adversarial' if agents == 2 else 'single agent'}, K = {k}{' diverse' if diversity else ''}"
     return ms / 3.6e6, kind
 
@@ -85,12 +100,14 @@ def main() -> None:
     )
     parser.add_argument("studies", nargs="+")
     parser.add_argument("--costs", choices=sorted(COSTS), default="avx512-fp32")
+    parser.add_argument("--n-envs", type=int, help="override the studies' evaluation.n_envs (1: one env)")
     args = parser.parse_args()
     costs = COSTS[args.costs]
     kinds: dict[str, list[float]] = defaultdict(list)
     for path in args.studies:
         for run in load_study(path).runs:
-            config = experiment.load_config(run.config, run.task, list(run.params))
+            overrides = [] if args.n_envs is None else [f"evaluation.n_envs:{args.n_envs}"]
+            config = experiment.load_config(run.config, run.task, [*run.params, *overrides])
             hours, kind = run_hours(config, run.task, run.n_iterations, costs)
             kinds[kind].append(hours)
     one_thread = ONE_THREAD if costs.threads == 2 else 1.0

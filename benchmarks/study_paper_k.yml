@@ -19,9 +19,10 @@ threads_per_run: 1
 # bf16 matmuls for every agent (benchmarks/throughput.md: K = 5 at 1.9x SB3's SAC on one thread of a
 # CPU with AMX, against 1.15x in fp32). On a CPU or GPU without native bf16 the runs refuse to start
 # with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
-# The robustness sweeps use the reference perturbation protocol (see the header).
+# The robustness sweeps use the reference perturbation protocol (see the header) and run a grid row
+# (11 episodes) in lockstep, ~3x faster for ~120 MB (benchmarks/sweep_throughput.md).
 params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference",
-         "family:qarl_uacer_K"]
+         "evaluation.n_envs:11", "family:qarl_uacer_K"]
 variants:
   k2: [protagonist.policy_kwargs.n_critics: 2, adversary.policy_kwargs.n_critics: 2]
   k3: [protagonist.policy_kwargs.n_critics: 3, adversary.policy_kwargs.n_critics: 3]

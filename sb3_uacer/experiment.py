@@ -10,6 +10,7 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs as a mapping)
     adversary: {...}
     evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}   # protocol: physical | reference
+                                # n_envs: episodes in lockstep (RobustnessEvalCallback)
 
 A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was used), ``command.txt``,
 ``robustness.npz``, ``checkpoint/`` (every iteration), ``logs/`` (csv and tensorboard per agent) and the
@@ -71,6 +72,7 @@ EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "n_eval_episodes": int,
     "deterministic": bool,
     "protocol": str,
+    "n_envs": int,
 }
 DEFAULTS: dict[str, Any] = {
     "method_kwargs": {},

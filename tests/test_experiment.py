@@ -90,6 +90,14 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         experiment.train(config, "Pendulum", seed=5, log_folder=tmp_path, params=TINY, resume=True)
 
 
+def test_the_evaluation_runs_n_envs_episodes_in_lockstep(tmp_path: Path) -> None:
+    params = [*TINY, "evaluation.n_envs:3"]
+    experiment.train(
+        "zoo_configs/adversarial/sac.yml", "Pendulum", n_iterations=1, log_folder=tmp_path, params=params
+    )
+    assert load_robustness_record(tmp_path / "Pendulum" / "sac" / "seed_0" / "robustness.npz").n_envs == 3
+
+
 @pytest.mark.parametrize(
     ("params", "message"),
     [

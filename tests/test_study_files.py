@@ -31,7 +31,12 @@ def test_each_study_file_expands_to_configs_x_tasks_x_seeds(path: str) -> None:
 def test_the_paper_study_runs_at_the_paper_budget() -> None:
     study = load_study("benchmarks/study_paper.yml")
     assert {run.n_iterations for run in study.runs} == {200}
-    expected = ("protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference")
+    expected = (
+        "protagonist.precision:bf16",
+        "adversary.precision:bf16",
+        "evaluation.protocol:reference",
+        "evaluation.n_envs:11",
+    )
     assert all(tuple(run.params) == expected for run in study.runs)  # the only changes of the configs
     methods = {Path(run.config).stem for run in study.runs}
     for method in ("sac", "rarl", "qarl", "mixedne_ld", "cat"):
@@ -39,10 +44,12 @@ def test_the_paper_study_runs_at_the_paper_budget() -> None:
 
 
 @pytest.mark.parametrize("path", ["benchmarks/study_paper.yml", "benchmarks/study_paper_k.yml"])
-def test_the_paper_studies_sweep_robustness_with_the_reference_perturbation_protocol(path: str) -> None:
+def test_the_paper_studies_sweep_robustness_with_the_reference_protocol_a_grid_row_at_a_time(
+    path: str,
+) -> None:
     run = load_study(path).runs[0]
     config = experiment.load_config(run.config, run.task, list(run.params))
-    assert config["evaluation"]["protocol"] == "reference"
+    assert config["evaluation"]["protocol"] == "reference" and config["evaluation"]["n_envs"] == 11
 
 
 def test_the_k_study_is_qarl_uacer_once_per_k() -> None:

@@ -26,7 +26,8 @@ with too few evaluations, an unreadable file, no matplotlib for the figures) lea
 what they affect. Results measured differently are refused, naming the difference: worst-case returns
 of different protocols (attacker, M, episodes, deterministic; not the per-run seed), and robustness
 records with different episodes per point, action choice or perturbation protocol (or, within a task,
-grid).
+grid). Sweeps that ran different numbers of episodes in lockstep (``n_envs``) share a table: their noise
+and rounding differ, not their distribution.
 """
 
 from __future__ import annotations

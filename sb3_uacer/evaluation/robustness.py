@@ -10,13 +10,15 @@ iteration callback of the adversarial trainer) and appends every evaluation to a
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 import tempfile
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -73,9 +75,39 @@ def _episode_return(model: Model, env: gym.Env, seed: int, deterministic: bool) 
     return total
 
 
+def _stack(observations: list[Any]) -> Any:
+    """A batch of observations as SB3's ``predict`` takes it (dict observations key by key)."""
+    if isinstance(observations[0], dict):
+        return {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}
+    return np.stack(observations)
+
+
+def _lockstep_returns(
+    model: Model, envs: Sequence[gym.Env], seeds: list[int], deterministic: bool
+) -> list[float]:
+    """Undiscounted returns of one episode per env (``reset(seed=seeds[i])``), stepped together.
+
+    One ``predict`` per step acts for every env whose episode is still running, as SB3's
+    ``evaluate_policy`` does on a VecEnv.
+    """
+    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
+    totals = [0.0] * len(envs)
+    running = list(range(len(envs)))
+    while running:
+        actions, _ = model.predict(_stack([observations[i] for i in running]), deterministic=deterministic)
+        still_running = []
+        for i, action in zip(running, actions, strict=True):
+            observations[i], reward, terminated, truncated, _ = envs[i].step(action)
+            totals[i] += float(reward)
+            if not (terminated or truncated):
+                still_running.append(i)
+        running = still_running
+    return totals
+
+
 def evaluate_robustness(
     model: Model,
-    env: gym.Env,
+    env: gym.Env | Sequence[gym.Env],
     grid: RobustnessGrid,
     n_eval_episodes: int = 1,
     deterministic: bool = False,
@@ -90,22 +122,45 @@ def evaluate_robustness(
     inside a forked torch RNG. ``model.predict`` acts, so an algorithm whose ``predict`` acts differently
     in evaluation (e.g. SAC MixedNE-LD with delta = 0) is evaluated that way.
 
+    Given several copies of the env, the episodes (in the order above) run ``len(env)`` at a time in
+    lockstep, each copy perturbed to its own episode's point, with one batched ``predict`` per step:
+    several times faster, since a small network's ``predict`` costs more than the physics step. Each
+    episode's env reset keeps its seed; torch is seeded once per batch of episodes (with the seed of
+    its first), so a stochastic policy's noise and the batched matmuls' rounding differ from the
+    one-env sweep, not its distribution. Results depend on the number of copies, which a record keeps.
+
     :param env: the protagonist's task with no adversary (e.g. ``ProtagonistView(task)``), with the
-        protagonist's observation and action spaces.
+        protagonist's observation and action spaces, or a sequence of copies of it (e.g. ``copy.deepcopy``).
     :param protocol: how each point is written (:func:`~sb3_uacer.envs.perturb`): ``"physical"``
         (MuJoCo's derived constants recomputed) or ``"reference"`` (the entries alone, as the papers' code)
     """
     check_protocol(protocol)
-    _check_spaces(env, model)
-    returns = np.empty((*grid.shape, n_eval_episodes), dtype=np.float64)
+    envs = [env] if isinstance(env, gym.Env) else list(env)
+    if not envs:
+        raise ValueError("evaluate_robustness needs at least one env, got an empty sequence")
+    for each in envs:
+        _check_spaces(each, model)
+    episodes = [
+        (values, episode_seed(seed, point, episode, n_eval_episodes))
+        for point, (_, values) in enumerate(grid.points())
+        for episode in range(n_eval_episodes)
+    ]
+    returns = np.empty(len(episodes), dtype=np.float64)
     with _forked_rng(model.device):
-        for point, ((row, column), values) in enumerate(grid.points()):
-            with perturb(env, values, protocol=protocol):
-                for episode in range(n_eval_episodes):
-                    seed_here = episode_seed(seed, point, episode, n_eval_episodes)
-                    torch.manual_seed(seed_here)
-                    returns[row, column, episode] = _episode_return(model, env, seed_here, deterministic)
-    return returns
+        for start in range(0, len(episodes), len(envs)):
+            batch = episodes[start : start + len(envs)]
+            batch_envs, seeds = envs[: len(batch)], [seed_here for _, seed_here in batch]
+            torch.manual_seed(seeds[0])
+            with contextlib.ExitStack() as perturbed:
+                for each, (values, _) in zip(batch_envs, batch, strict=True):
+                    perturbed.enter_context(perturb(each, values, protocol=protocol))
+                if len(envs) == 1:
+                    returns[start] = _episode_return(model, envs[0], seeds[0], deterministic)
+                else:
+                    returns[start : start + len(batch)] = _lockstep_returns(
+                        model, batch_envs, seeds, deterministic
+                    )
+    return returns.reshape(*grid.shape, n_eval_episodes)
 
 
 @dataclass(frozen=True)
@@ -120,6 +175,8 @@ class RobustnessRecord:
     :param sweep_seconds: the wall-clock time of each sweep.
     :param protocol: the perturbation protocol (``"physical"`` or ``"reference"``); records written
         before it existed are ``"physical"``.
+    :param n_envs: how many episodes each sweep ran in lockstep (:func:`evaluate_robustness`); records
+        written before it existed ran one.
     """
 
     grid: RobustnessGrid
@@ -132,6 +189,7 @@ class RobustnessRecord:
     returns: np.ndarray
     sweep_seconds: np.ndarray
     protocol: str = "physical"
+    n_envs: int = 1
 
     @classmethod
     def empty(
@@ -141,6 +199,7 @@ class RobustnessRecord:
         deterministic: bool,
         seed: int,
         protocol: str = "physical",
+        n_envs: int = 1,
     ) -> RobustnessRecord:
         return cls(
             grid,
@@ -153,6 +212,7 @@ class RobustnessRecord:
             returns=np.empty((0, *grid.shape, n_eval_episodes), dtype=np.float64),
             sweep_seconds=np.empty(0, dtype=np.float64),
             protocol=protocol,
+            n_envs=n_envs,
         )
 
     def __len__(self) -> int:
@@ -193,13 +253,10 @@ class RobustnessRecord:
 
     def same_protocol(self, other: RobustnessRecord) -> bool:
         """Whether ``other`` sweeps the same grid the same way, so the two can share one record."""
-        return (self.grid, self.n_eval_episodes, self.deterministic, self.seed, self.protocol) == (
-            other.grid,
-            other.n_eval_episodes,
-            other.deterministic,
-            other.seed,
-            other.protocol,
-        )
+        return self._protocol_fields() == other._protocol_fields()
+
+    def _protocol_fields(self) -> tuple[Any, ...]:
+        return self.grid, self.n_eval_episodes, self.deterministic, self.seed, self.protocol, self.n_envs
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the record as ``.npz`` atomically (a temporary file, then ``os.replace``): a crash leaves
@@ -225,6 +282,7 @@ class RobustnessRecord:
                     returns=self.returns,
                     sweep_seconds=self.sweep_seconds,
                     protocol=self.protocol,
+                    n_envs=self.n_envs,
                 )
                 file.flush()
                 os.fsync(file.fileno())
@@ -258,6 +316,7 @@ def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
             returns=data["returns"],
             sweep_seconds=data["sweep_seconds"],
             protocol=str(data["protocol"]) if "protocol" in data else "physical",
+            n_envs=int(data["n_envs"]) if "n_envs" in data else 1,
         )
 
 
@@ -300,6 +359,10 @@ class RobustnessEvalCallback(EventCallback):
     :param every_iterations: trainer mode: evaluate every ``every_iterations`` iterations (the paper: 5).
     :param deterministic: act with the policy's mean action; QARL's evaluation acts stochastically.
     :param seed: base seed of every sweep (see :func:`episode_seed`).
+    :param n_envs: episodes run in lockstep with one batched ``predict`` per step (the eval env and
+        ``n_envs - 1`` deep copies of it, made once; see :func:`evaluate_robustness`). 1 (the default)
+        runs them one after another, as QARL's code; 11 (a grid row) makes a MuJoCo sweep about 3x
+        faster for ~12 MB per copy (``benchmarks/sweep_throughput.md``).
     :param protocol: how the grid's values are written: ``"physical"`` (MuJoCo's derived constants
         recomputed, the default) or ``"reference"`` (the entries alone, as the papers' code; see
         :func:`~sb3_uacer.envs.perturb`).
@@ -318,6 +381,7 @@ class RobustnessEvalCallback(EventCallback):
         deterministic: bool = False,
         seed: int = 0,
         protocol: str = "physical",
+        n_envs: int = 1,
         record_path: str | os.PathLike[str] | None = None,
         callback_after_eval: BaseCallback | None = None,
         verbose: int = 0,
@@ -327,6 +391,7 @@ class RobustnessEvalCallback(EventCallback):
             ("n_eval_episodes", n_eval_episodes),
             ("eval_freq", eval_freq),
             ("every_iterations", every_iterations),
+            ("n_envs", n_envs),
         ):
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -354,8 +419,11 @@ class RobustnessEvalCallback(EventCallback):
         self.deterministic = deterministic
         self.seed = seed
         self.protocol = check_protocol(protocol)
+        self.eval_envs = [self.eval_env, *(copy.deepcopy(self.eval_env) for _ in range(n_envs - 1))]
         self.record_path = None if record_path is None else Path(record_path)
-        self.record = RobustnessRecord.empty(self.grid, n_eval_episodes, deterministic, seed, protocol)
+        self.record = RobustnessRecord.empty(
+            self.grid, n_eval_episodes, deterministic, seed, protocol, n_envs
+        )
         if self.record_path is not None and self.record_path.exists():
             self.record = self._resumed_record(self.record_path)
         self.last_mean_reward = float(self.record.robustness[-1]) if len(self.record) else -np.inf
@@ -369,7 +437,7 @@ class RobustnessEvalCallback(EventCallback):
             raise ValueError(
                 f"{path} holds evaluations of another protocol (grid {record.grid}, "
                 f"{record.n_eval_episodes} episodes, deterministic={record.deterministic}, seed {record.seed}, "
-                f"protocol {record.protocol!r}); "
+                f"protocol {record.protocol!r}, n_envs {record.n_envs}); "
                 "pass the same settings to continue it, or another record_path"
             )
         return record
@@ -412,7 +480,7 @@ class RobustnessEvalCallback(EventCallback):
         start = time.perf_counter()
         returns = evaluate_robustness(
             self.model,
-            self.eval_env,
+            self.eval_envs,
             self.grid,
             self.n_eval_episodes,
             self.deterministic,

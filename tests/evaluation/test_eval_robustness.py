@@ -334,3 +334,145 @@ def test_every_grid_point_is_visited_with_its_physics_inside_the_episode(pendulu
     expected = [(m, length) for m in grid.row_values for length in grid.column_values for _ in range(steps)]
     np.testing.assert_allclose(seen, expected)
     assert _physics(env) == nominal
+
+
+def _copies(make_env, n: int) -> list:
+    return [make_env() for _ in range(n)]
+
+
+def hand_lockstep(model, envs, grid: RobustnessGrid, n_episodes: int, seed: int) -> np.ndarray:
+    """The batched protocol written out: episodes in row-major order, ``len(envs)`` at a time, each env set
+    to its episode's point by hand, torch seeded with the batch's first episode seed, one stacked predict."""
+    episodes = [
+        (row_value, column_value, seed + (i * grid.shape[1] + j) * n_episodes + episode)
+        for i, row_value in enumerate(grid.row_values)
+        for j, column_value in enumerate(grid.column_values)
+        for episode in range(n_episodes)
+    ]
+    returns = []
+    for start in range(0, len(episodes), len(envs)):
+        batch = episodes[start : start + len(envs)]
+        torch.manual_seed(batch[0][2])
+        observations = []
+        for env, (row_value, column_value, episode_seed) in zip(envs, batch, strict=False):
+            shared = env.unwrapped.shared_env
+            shared.physics_parameter(grid.rows).set(row_value)
+            shared.physics_parameter(grid.columns).set(column_value)
+            observations.append(env.reset(seed=episode_seed)[0])
+        totals = [0.0] * len(batch)
+        for _ in range(envs[0].unwrapped.shared_env.horizon):  # Pendulum: no episode ends early
+            actions, _ = model.predict(np.stack(observations), deterministic=False)
+            for k, action in enumerate(actions):
+                observations[k], reward, *_ = envs[k].step(action)
+                totals[k] += float(reward)
+        returns += totals
+    for env in envs:
+        shared = env.unwrapped.shared_env
+        shared.physics_parameter(grid.rows).set(1.0)
+        shared.physics_parameter(grid.columns).set(1.0)
+    return np.array(returns).reshape(*grid.shape, n_episodes)
+
+
+def test_a_lockstep_sweep_follows_the_batched_protocol(make_model, pendulum_view, small_grid):
+    """3 envs, 4 points x 2 episodes: batches of 3, 3 and 2, each env at its own episode's point."""
+    model, _ = make_model()
+    model.learn(20)
+    envs = _copies(pendulum_view, 3)
+    returns = evaluate_robustness(model, envs, small_grid, n_eval_episodes=2, seed=4)
+    np.testing.assert_array_equal(
+        returns, hand_lockstep(model, _copies(pendulum_view, 3), small_grid, 2, seed=4)
+    )
+    assert all(_physics(env) == (1.0, 1.0, 10.0) for env in envs)
+    np.testing.assert_array_equal(
+        evaluate_robustness(model, envs, small_grid, n_eval_episodes=2, seed=4), returns
+    )
+
+
+def test_a_lockstep_sweep_of_a_deterministic_policy_matches_the_one_env_sweep(
+    make_model, pendulum_view, small_grid
+):
+    """Same seeds, same physics per episode: only the batched matmuls' rounding differs."""
+    model, _ = make_model()
+    model.learn(20)
+    one = evaluate_robustness(
+        model, pendulum_view(), small_grid, n_eval_episodes=2, seed=1, deterministic=True
+    )
+    for n_envs in (2, 3, 8):
+        lockstep = evaluate_robustness(
+            model, _copies(pendulum_view, n_envs), small_grid, n_eval_episodes=2, seed=1, deterministic=True
+        )
+        np.testing.assert_allclose(lockstep, one, rtol=1e-5)
+    assert len(np.unique(one)) == one.size  # every episode its own seed and point
+
+
+class EndsEarly(gym.Wrapper):
+    """Terminates after 2, 3, 4 or 5 steps, by the reset seed: episodes of one batch end at different steps."""
+
+    def reset(self, *, seed=None, options=None):
+        self.steps_left = 2 + seed % 4
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.steps_left -= 1
+        return observation, reward, terminated or self.steps_left == 0, truncated, info
+
+
+class DictObservation(gym.ObservationWrapper):
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.observation_space = gym.spaces.Dict({"state": env.observation_space})
+
+    def observation(self, observation):
+        return {"state": observation}
+
+
+@pytest.mark.parametrize("wrapper", [EndsEarly, DictObservation])
+def test_lockstep_steps_each_episode_to_its_own_end_and_takes_dict_observations(
+    wrapper, pendulum_view, small_grid
+):
+    model = SAC("MultiInputPolicy" if wrapper is DictObservation else "MlpPolicy", wrapper(pendulum_view()))
+    model.policy.actor.mu.bias.data.fill_(0.5)  # a deterministic action that is not 0
+    make_env = lambda: wrapper(pendulum_view())  # noqa: E731
+    one = evaluate_robustness(model, make_env(), small_grid, n_eval_episodes=3, deterministic=True)
+    lockstep = evaluate_robustness(
+        model, _copies(make_env, 5), small_grid, n_eval_episodes=3, deterministic=True
+    )
+    np.testing.assert_allclose(lockstep, one, rtol=1e-5)
+
+
+def test_the_callback_runs_n_envs_copies_and_keeps_n_envs_in_its_record(
+    make_model, pendulum_view, small_grid, tmp_path
+):
+    path = tmp_path / "robustness.npz"
+    model, _ = make_model()
+    trainer = FakeTrainer(model, n_iterations=2)
+    callback = RobustnessEvalCallback(
+        pendulum_view(), small_grid, every_iterations=1, n_envs=3, record_path=path
+    )
+    assert len(callback.eval_envs) == 3 and callback.eval_envs[0] is callback.eval_env
+    assert len({id(env.unwrapped.shared_env) for env in callback.eval_envs}) == 3
+    callback.on_iteration_end(trainer, 1)
+    np.testing.assert_array_equal(
+        callback.record.returns[0], hand_lockstep(model, _copies(pendulum_view, 3), small_grid, 1, seed=0)
+    )
+    assert load_robustness_record(path).n_envs == 3
+    RobustnessEvalCallback(pendulum_view(), small_grid, n_envs=3, record_path=path)  # continues
+    with pytest.raises(ValueError, match=r"another protocol .* n_envs 3"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, record_path=path)
+    with pytest.raises(ValueError, match="n_envs must be an integer >= 1, got 0"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, n_envs=0)
+    with pytest.raises(ValueError, match="at least one env, got an empty sequence"):
+        evaluate_robustness(model, [], small_grid)
+
+
+def test_a_record_written_before_n_envs_existed_ran_one_env(pendulum_view, small_grid, tmp_path):
+    record = RobustnessRecord.empty(small_grid, 1, False, 0, n_envs=4).append(2, 20, np.ones((2, 2, 1)), 0.1)
+    record.save(tmp_path / "new.npz")
+    with np.load(tmp_path / "new.npz") as data:
+        older = {key: data[key] for key in data.files if key not in ("n_envs", "protocol")}
+    np.savez(tmp_path / "old.npz", **older)
+    old = load_robustness_record(tmp_path / "old.npz")
+    assert (old.n_envs, old.protocol) == (1, "physical")
+    assert old.same_protocol(RobustnessRecord.empty(small_grid, 1, False, 0))
+    assert load_robustness_record(tmp_path / "new.npz").n_envs == 4
