@@ -95,7 +95,9 @@ def max_rel_error(actual: list[th.Tensor], expected: list[th.Tensor]) -> float:
     return max(((a - e).abs().max() / e.abs().max()).item() for a, e in zip(actual, expected, strict=True))
 
 
-# With gSDE the two runs' rounding differences pass 1e-5 after ~150 steps (measured), hence 100.
+# With gSDE the two runs' fp32 rounding differences pass 1e-5 around step 200 (measured), hence 100.
+# Rounding, not a difference of the algorithms: with every tensor in float64 the two agree to 1e-15
+# over 300 steps, except a 6e-14 excursion at step 150 (measured 2026-12-17).
 @pytest.mark.parametrize(
     ("kwargs", "steps"),
     [({}, 300), ({"n_steps": 3}, 300), ({"use_sde": True}, 100)],
