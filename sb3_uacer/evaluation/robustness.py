@@ -359,13 +359,13 @@ class RobustnessEvalCallback(EventCallback):
     :param every_iterations: trainer mode: evaluate every ``every_iterations`` iterations (the paper: 5).
     :param deterministic: act with the policy's mean action; QARL's evaluation acts stochastically.
     :param seed: base seed of every sweep (see :func:`episode_seed`).
-    :param n_envs: episodes run in lockstep with one batched ``predict`` per step (the eval env and
-        ``n_envs - 1`` deep copies of it, made once; see :func:`evaluate_robustness`). 1 (the default)
-        runs them one after another, as QARL's code; 11 (a grid row) makes a MuJoCo sweep about 3x
-        faster for ~12 MB per copy (``benchmarks/sweep_throughput.md``).
     :param protocol: how the grid's values are written: ``"physical"`` (MuJoCo's derived constants
         recomputed, the default) or ``"reference"`` (the entries alone, as the papers' code; see
         :func:`~sb3_uacer.envs.perturb`).
+    :param n_envs: episodes run in lockstep with one batched ``predict`` per step (the eval env and
+        ``n_envs - 1`` deep copies of it, made once; see :func:`evaluate_robustness`). 1 (the default)
+        runs them one after another, as QARL's code; 11 (a grid row) makes a dm_control sweep 2-4x
+        faster for 5-12 MB per copy (``benchmarks/sweep_throughput.md``).
     :param record_path: the ``.npz`` file that keeps every evaluation; None keeps them in memory only.
     :param callback_after_eval: an SB3 callback to run after each evaluation; it can stop training.
     :param verbose: 1 prints each evaluation.
