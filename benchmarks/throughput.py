@@ -10,7 +10,9 @@ its ratio to SB3 SAC with the same number of critics.
 ``--precision`` lists UACERSAC's precisions to time; SB3's SAC is always fp32, the baseline of every
 ratio. ``--train-only`` times single gradient steps (``train(1, batch_size)``) instead, interleaved
 ten at a time across the configurations: on a VM whose host load drifts within a round, the
-per-step medians and quartiles compare the code more steadily than env steps/s do.
+per-step medians and quartiles compare the code more steadily than env steps/s do. ``--malloc keep``
+sets glibc's malloc as the command line does (``sb3_uacer.common.allocator``); the default leaves it as
+a script that imports the package finds it.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_uacer import UACERSAC
+from sb3_uacer.common.allocator import keep_freed_memory
 
 
 @dataclass
@@ -145,7 +148,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"])
     parser.add_argument("--train-only", action="store_true", help="time gradient steps alone (see above)")
     parser.add_argument("--write", help="write the Markdown table to this file")
+    parser.add_argument(
+        "--malloc",
+        choices=["glibc", "keep"],
+        default="glibc",
+        help="glibc's defaults, or keep_freed_memory()",
+    )
     args = parser.parse_args(argv)
+    if args.malloc == "keep" and not keep_freed_memory():
+        raise SystemExit("--malloc keep: not set (not glibc, or the environment sets glibc's malloc)")
 
     th.set_num_threads(args.threads)
     runs = configs(args.ks, args.precision)
@@ -157,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
     header = (
         f"env {args.env}, net 3 x 256, batch {args.batch_size}, {args.threads} torch threads, device "
         f"{args.device}, {args.rounds} rounds x {args.steps} {'gradient' if args.train_only else 'env'} "
-        f"steps, torch {th.__version__}, {cpu_model()}"
+        f"steps, malloc {args.malloc}, torch {th.__version__}, {cpu_model()}"
     )
     if args.train_only:
         times = time_gradient_steps(models, args.rounds, args.steps, args.batch_size)

@@ -20,6 +20,7 @@ import torch as th
 import yaml
 
 from sb3_uacer import experiment, report, sweep, video
+from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import worst_case
 
@@ -298,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """The console script ``sb3-uacer``: returns the exit status (0 on success)."""
     args = build_parser().parse_args(argv)
+    keep_freed_memory()
     return args.run(args)
 
 

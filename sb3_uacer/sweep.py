@@ -76,6 +76,7 @@ from tqdm import tqdm
 
 from sb3_uacer import experiment
 from sb3_uacer.adversarial.trainer import LATEST
+from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.config_files import find_config
 from sb3_uacer.envs import TASKS
 
@@ -348,10 +349,13 @@ def _clear(folder: Path) -> None:
 def train_run(run: Run, threads: int) -> str | None:
     """Train ``run`` in this process with its output in its ``sweep.log``; None, or its error in a line.
 
+    The process's torch threads and glibc's malloc (``keep_freed_memory``) are set first.
+
     The plan is made again here, at run time, so a retried or late-scheduled run does what its folder
     now needs.
     """
     th.set_num_threads(threads)
+    keep_freed_memory()
     action, iteration = plan(run)
     if action == "skip":
         return None

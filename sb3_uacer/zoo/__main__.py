@@ -14,6 +14,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
+from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.config_files import find_config
 
@@ -47,6 +48,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("script", choices=list(SCRIPTS), help="the zoo script to run")
     parser.add_argument("options", nargs=argparse.REMAINDER, help="the zoo script's own options")
     args = parser.parse_args(argv)
+    keep_freed_memory()
     register()
     # The zoo's scripts read sys.argv themselves; restore it so that in-process callers see no change.
     saved_argv = sys.argv

@@ -197,3 +197,13 @@ def test_unknown_script_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
         main(["plot_train"])
     assert excinfo.value.code == 2
     assert "invalid choice: 'plot_train'" in capsys.readouterr().err
+
+
+def test_the_entry_point_sets_glibcs_malloc_before_the_script(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sb3_uacer.zoo.__main__ as entry
+
+    called: list[str] = []
+    monkeypatch.setattr(entry, "keep_freed_memory", lambda: called.append("malloc") or True)
+    monkeypatch.setitem(entry.SCRIPTS, "train", lambda: called.append("train"))
+    main(["train"])
+    assert called == ["malloc", "train"]
