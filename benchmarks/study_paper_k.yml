@@ -21,8 +21,12 @@ threads_per_run: 1
 # with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
 # The robustness sweeps use the reference perturbation protocol (see the header) and run a grid row
 # (11 episodes) in lockstep, ~3x faster for ~120 MB (benchmarks/sweep_throughput.md).
+# A checkpoint every 5 iterations, after each robustness evaluation: the two models (~13 MB each,
+# written whole) are most of a checkpoint, ~5 GB per run if written every iteration, ~1 GB so;
+# a crashed run redoes at most 4 iterations (benchmarks/checkpoint_cost.md).
 params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference",
-         "evaluation.n_envs:11", "family:qarl_uacer_K"]
+         "evaluation.n_envs:11", "checkpoint_every:5",
+         "family:qarl_uacer_K"]
 variants:
   k2: [protagonist.policy_kwargs.n_critics: 2, adversary.policy_kwargs.n_critics: 2]
   k3: [protagonist.policy_kwargs.n_critics: 3, adversary.policy_kwargs.n_critics: 3]

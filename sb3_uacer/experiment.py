@@ -11,9 +11,10 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     adversary: {...}
     evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}   # protocol: physical | reference
                                 # n_envs: episodes in lockstep (RobustnessEvalCallback)
+    checkpoint_every: 1         # optional: iterations between checkpoints (and after the last)
 
 A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was used), ``command.txt``,
-``robustness.npz``, ``checkpoint/`` (every iteration), ``logs/`` (csv and tensorboard per agent) and the
+``robustness.npz``, ``checkpoint/`` (every ``checkpoint_every`` iterations), ``logs/`` (csv and tensorboard per agent) and the
 final ``protagonist.zip`` / ``adversary.zip``: the layout ``sb3_uacer.evaluation.report`` reads.
 Files are read with ``yaml.safe_load``; nothing in a config is evaluated.
 """
@@ -66,6 +67,7 @@ KEYS: dict[str, type | tuple[type, ...]] = {
     "protagonist": dict,
     "adversary": dict,
     "evaluation": dict,
+    "checkpoint_every": int,
 }
 EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "every_iterations": int,
@@ -84,6 +86,7 @@ DEFAULTS: dict[str, Any] = {
     "protagonist": {},
     "adversary": {},
     "evaluation": {},
+    "checkpoint_every": 1,
 }
 
 
@@ -190,6 +193,8 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
         raise ConfigError(f"{where}: missing key 'method'; allowed: {', '.join(sorted(METHODS))}")
     _check_types(where, entry, KEYS)
     _check_types(f"{where} evaluation", entry["evaluation"], EVALUATION_KEYS)
+    if entry["checkpoint_every"] < 1:
+        raise ConfigError(f"{where}: checkpoint_every must be >= 1, got {entry['checkpoint_every']}")
     protocol = entry["evaluation"].get("protocol", "physical")
     if protocol not in PROTOCOLS:
         raise ConfigError(
@@ -223,7 +228,7 @@ def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
     eval_env = ProtagonistView(task_env(task, config))
     return [
         RobustnessEvalCallback(eval_env, grid=task, record_path=folder / "robustness.npz", **evaluation),
-        CheckpointEveryIterations(str(folder / "checkpoint")),
+        CheckpointEveryIterations(str(folder / "checkpoint"), every=config["checkpoint_every"]),
     ]
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sb3_uacer import experiment
-from sb3_uacer.adversarial import MixedNEActor, PreconditionedSGLD
+from sb3_uacer.adversarial import AdversarialTrainer, MixedNEActor, PreconditionedSGLD
 from sb3_uacer.common.aggregation import make_aggregation
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import load_robustness_record
@@ -90,12 +90,30 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         experiment.train(config, "Pendulum", seed=5, log_folder=tmp_path, params=TINY, resume=True)
 
 
-def test_the_evaluation_runs_n_envs_episodes_in_lockstep(tmp_path: Path) -> None:
-    params = [*TINY, "evaluation.n_envs:3"]
-    experiment.train(
-        "zoo_configs/adversarial/sac.yml", "Pendulum", n_iterations=1, log_folder=tmp_path, params=params
+def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_spaces_checkpoints(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    saved: list[int] = []
+    save = AdversarialTrainer.save
+    monkeypatch.setattr(
+        AdversarialTrainer, "save", lambda self, *a, **k: saved.append(self.iteration) or save(self, *a, **k)
     )
-    assert load_robustness_record(tmp_path / "Pendulum" / "sac" / "seed_0" / "robustness.npz").n_envs == 3
+    params = [*TINY, "evaluation.n_envs:3", "checkpoint_every:2"]
+    experiment.train(
+        "zoo_configs/adversarial/sac.yml", "Pendulum", n_iterations=3, log_folder=tmp_path, params=params
+    )
+    assert saved == [2, 3]  # every 2 iterations, and after the last
+    run = tmp_path / "Pendulum" / "sac" / "seed_0"
+    assert load_robustness_record(run / "robustness.npz").n_envs == 3
+    experiment.train(
+        "zoo_configs/adversarial/sac.yml",
+        "Pendulum",
+        n_iterations=6,
+        log_folder=tmp_path,
+        params=params,
+        resume=True,
+    )
+    assert saved == [2, 3, 4, 6]  # the resumed run keeps the config's spacing
 
 
 @pytest.mark.parametrize(
@@ -120,6 +138,7 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep(tmp_path: Path) -> None
         ),
         (["adversary.batch_size:'64'"], r"adversary.batch_size must be a number, got '64'"),
         (["nocolon"], r"-params: expected key:value, got 'nocolon'"),
+        (["checkpoint_every:0"], r"\[Pendulum\]: checkpoint_every must be >= 1, got 0"),
     ],
 )
 def test_config_errors_name_the_file_the_key_and_the_allowed_values(params: list[str], message: str) -> None:

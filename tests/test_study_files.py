@@ -36,6 +36,7 @@ def test_the_paper_study_runs_at_the_paper_budget() -> None:
         "adversary.precision:bf16",
         "evaluation.protocol:reference",
         "evaluation.n_envs:11",
+        "checkpoint_every:5",
     )
     assert all(tuple(run.params) == expected for run in study.runs)  # the only changes of the configs
     methods = {Path(run.config).stem for run in study.runs}
@@ -44,12 +45,13 @@ def test_the_paper_study_runs_at_the_paper_budget() -> None:
 
 
 @pytest.mark.parametrize("path", ["benchmarks/study_paper.yml", "benchmarks/study_paper_k.yml"])
-def test_the_paper_studies_sweep_robustness_with_the_reference_protocol_a_grid_row_at_a_time(
+def test_the_paper_studies_sweep_with_the_reference_protocol_a_row_at_a_time_and_checkpoint_after_it(
     path: str,
 ) -> None:
     run = load_study(path).runs[0]
     config = experiment.load_config(run.config, run.task, list(run.params))
     assert config["evaluation"]["protocol"] == "reference" and config["evaluation"]["n_envs"] == 11
+    assert config["checkpoint_every"] == config["evaluation"]["every_iterations"] == 5
 
 
 def test_the_k_study_is_qarl_uacer_once_per_k() -> None:
