@@ -14,8 +14,9 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     checkpoint_every: 1         # optional: iterations between checkpoints (and after the last)
 
 A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was used), ``command.txt``,
-``robustness.npz``, ``checkpoint/`` (every ``checkpoint_every`` iterations), ``logs/`` (csv and tensorboard per agent) and the
-final ``protagonist.zip`` / ``adversary.zip``: the layout ``sb3_uacer.evaluation.report`` reads.
+``robustness.npz``, ``checkpoint/`` (every ``checkpoint_every`` iterations), ``logs/`` (csv and
+tensorboard per agent) and the final ``protagonist.zip`` / ``adversary.zip``: the layout
+``sb3_uacer.evaluation.report`` reads.
 Files are read with ``yaml.safe_load``; nothing in a config is evaluated.
 """
 
