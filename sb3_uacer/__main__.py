@@ -298,8 +298,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The console script ``sb3-uacer``: returns the exit status (0 on success)."""
-    args = build_parser().parse_args(argv)
-    keep_freed_memory()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        keep_freed_memory()
+    except ValueError as error:  # a bad SB3_UACER_MALLOC
+        parser.exit(2, f"error: {error}\n")
     return args.run(args)
 
 

@@ -102,3 +102,13 @@ def test_the_command_line_and_each_sweep_run_set_it(monkeypatch: pytest.MonkeyPa
     run = sweep.Run(Path("c.yml"), "Pendulum", 0, 1, (), tmp_path, tmp_path / "Pendulum" / "c" / "seed_0")
     assert sweep.train_run(run, threads=1) is None
     assert called == ["sb3_uacer.__main__", "train", "sb3_uacer.sweep"]
+
+
+def test_the_command_line_names_a_bad_choice(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("SB3_UACER_MALLOC", "off")
+    with pytest.raises(SystemExit) as stopped:
+        cli.main(["report", "no-such-folder"])
+    assert stopped.value.code == 2
+    assert "error: SB3_UACER_MALLOC must be 'keep' or 'default', got 'off'" in capsys.readouterr().err

@@ -48,7 +48,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("script", choices=list(SCRIPTS), help="the zoo script to run")
     parser.add_argument("options", nargs=argparse.REMAINDER, help="the zoo script's own options")
     args = parser.parse_args(argv)
-    keep_freed_memory()
+    try:
+        keep_freed_memory()
+    except ValueError as error:  # a bad SB3_UACER_MALLOC
+        parser.exit(2, f"error: {error}\n")
     register()
     # The zoo's scripts read sys.argv themselves; restore it so that in-process callers see no change.
     saved_argv = sys.argv

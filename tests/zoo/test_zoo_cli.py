@@ -207,3 +207,13 @@ def test_the_entry_point_sets_glibcs_malloc_before_the_script(monkeypatch: pytes
     monkeypatch.setitem(entry.SCRIPTS, "train", lambda: called.append("train"))
     main(["train"])
     assert called == ["malloc", "train"]
+
+
+def test_the_entry_point_names_a_bad_malloc_choice(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("SB3_UACER_MALLOC", "off")
+    with pytest.raises(SystemExit) as stopped:
+        main(["train"])
+    assert stopped.value.code == 2
+    assert "error: SB3_UACER_MALLOC must be 'keep' or 'default', got 'off'" in capsys.readouterr().err
