@@ -103,10 +103,10 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, help="override the studies' evaluation.n_envs (1: one env)")
     args = parser.parse_args()
     costs = COSTS[args.costs]
+    overrides = [] if args.n_envs is None else [f"evaluation.n_envs:{args.n_envs}"]
     kinds: dict[str, list[float]] = defaultdict(list)
     for path in args.studies:
         for run in load_study(path).runs:
-            overrides = [] if args.n_envs is None else [f"evaluation.n_envs:{args.n_envs}"]
             config = experiment.load_config(run.config, run.task, [*run.params, *overrides])
             hours, kind = run_hours(config, run.task, run.n_iterations, costs)
             kinds[kind].append(hours)
