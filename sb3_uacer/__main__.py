@@ -54,9 +54,20 @@ QUICKSTART_CONFIG = {
 """UACER on QARL on the cheap adversarial Pendulum: small networks, 20 iterations of 1 episode per agent."""
 
 
+def _count(text: str) -> int:
+    """An argparse type: an integer >= 1 (iterations, episodes, threads)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
 def _iterations_argument(parser: argparse.ArgumentParser, *aliases: str, **kwargs: Any) -> None:
     """``-n/--n-iterations``: the one spelling of an iteration count in every command (``aliases``: older ones)."""
-    parser.add_argument("-n", "--n-iterations", *aliases, dest="n_iterations", type=int, **kwargs)
+    parser.add_argument("-n", "--n-iterations", *aliases, dest="n_iterations", type=_count, **kwargs)
 
 
 def _threads_argument(parser: argparse.ArgumentParser) -> None:
@@ -64,7 +75,7 @@ def _threads_argument(parser: argparse.ArgumentParser) -> None:
         "--threads",
         "--num-threads",
         dest="threads",
-        type=int,
+        type=_count,
         default=1,
         help="torch CPU threads (default 1, fastest for small networks; the zoo's --num-threads defaults "
         "to torch's own count)",
@@ -179,8 +190,8 @@ def _add_worst_case_arguments(parser: argparse.ArgumentParser) -> None:
     _iterations_argument(
         parser, "-M", "--iterations", default=10, help="adversary training iterations (M; default 10)"
     )
-    parser.add_argument("--episodes-per-iteration", type=int, default=5)
-    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--episodes-per-iteration", type=_count, default=5)
+    parser.add_argument("--eval-episodes", type=_count, default=20)
     parser.add_argument(
         "--adversary",
         choices=["paper", "run"],
@@ -242,11 +253,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sb3_uacer", description=__doc__)
     quick = parser.add_argument_group("the quick-start job (no command)")
     quick.add_argument(
-        "-n", "--n-iterations", "--iterations", dest="n_iterations", type=int, default=20, help="(default 20)"
+        "-n",
+        "--n-iterations",
+        "--iterations",
+        dest="n_iterations",
+        type=_count,
+        default=20,
+        help="(default 20)",
     )
     quick.add_argument("--seed", type=int, default=0)
     quick.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for small nets)"
+        "--threads", type=_count, default=1, help="torch CPU threads (1 is fastest for small nets)"
     )
     quick.add_argument("--device", default="auto", help="cpu, cuda or auto")
     quick.add_argument("--out", type=Path, default=Path("runs/quickstart"), help="the folder for everything")

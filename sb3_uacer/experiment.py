@@ -194,8 +194,13 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
         raise ConfigError(f"{where}: missing key 'method'; allowed: {', '.join(sorted(METHODS))}")
     _check_types(where, entry, KEYS)
     _check_types(f"{where} evaluation", entry["evaluation"], EVALUATION_KEYS)
-    if entry["checkpoint_every"] < 1:
-        raise ConfigError(f"{where}: checkpoint_every must be >= 1, got {entry['checkpoint_every']}")
+    for place, values, types in (
+        (where, entry, KEYS),
+        (f"{where} evaluation", entry["evaluation"], EVALUATION_KEYS),
+    ):
+        for key, value in values.items():
+            if types[key] is int and value < 1:  # every integer key is a count
+                raise ConfigError(f"{place}: {key} must be >= 1, got {value}")
     protocol = entry["evaluation"].get("protocol", "physical")
     if protocol not in PROTOCOLS:
         raise ConfigError(
@@ -227,8 +232,14 @@ def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: 
 def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
     evaluation = {"every_iterations": 5, "n_eval_episodes": 1, "deterministic": False, **config["evaluation"]}
     eval_env = ProtagonistView(task_env(task, config))
+    try:  # a resumed run's record holds another protocol
+        robustness = RobustnessEvalCallback(
+            eval_env, grid=task, record_path=folder / "robustness.npz", **evaluation
+        )
+    except ValueError as error:
+        raise ConfigError(f"{config['source']} evaluation: {error}") from None
     return [
-        RobustnessEvalCallback(eval_env, grid=task, record_path=folder / "robustness.npz", **evaluation),
+        robustness,
         CheckpointEveryIterations(str(folder / "checkpoint"), every=config["checkpoint_every"]),
     ]
 
@@ -364,8 +375,8 @@ def train(
             raise ConfigError(
                 f"{folder} already holds a run: pass --resume to continue it, or another --seed"
             )
-        folder.mkdir(parents=True, exist_ok=True)
         trainer = build_trainer(config, task, seed, device, **options)
+        folder.mkdir(parents=True, exist_ok=True)
     n_critics = getattr(getattr(trainer.protagonist, "critic", None), "n_critics", None)
     meta = {
         "method": config["label"],

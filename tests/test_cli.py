@@ -73,6 +73,25 @@ def test_train_refuses_the_zoos_random_seed(capsys) -> None:
     assert "--seed must be >= 0, got -1" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["-n", "0"], "-n/--n-iterations/--iterations"),
+        (["--threads", "two"], "--threads"),
+        (["train", "--config", "c.yml", "--env", "Pendulum", "-n", "-2"], "-n/--n-iterations"),
+        (["train", "--config", "c.yml", "--env", "Pendulum", "--threads", "0"], "--threads/--num-threads"),
+        (["worst-case", "runs/x", "-M", "0"], "-n/--n-iterations/-M/--iterations"),
+        (["worst-case", "runs/x", "--episodes-per-iteration", "0"], "--episodes-per-iteration"),
+        (["worst-case", "runs/x", "--eval-episodes", "1.5"], "--eval-episodes"),
+    ],
+)
+def test_counts_below_one_are_refused_with_the_flag(argv: list[str], flag: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        parse(*argv)
+    assert stopped.value.code == 2
+    assert f"argument {flag}: must be an integer >= 1, got {argv[-1]!r}" in capsys.readouterr().err
+
+
 def test_train_help_says_where_the_zoo_flags_differ(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["train", "-h"])

@@ -88,6 +88,23 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY)
     with pytest.raises(experiment.ConfigError, match="--resume: no checkpoint in"):
         experiment.train(config, "Pendulum", seed=5, log_folder=tmp_path, params=TINY, resume=True)
+    with pytest.raises(
+        experiment.ConfigError, match=r"\[Pendulum\] evaluation: .* holds evaluations of another"
+    ):
+        experiment.train(
+            config, "Pendulum", log_folder=tmp_path, params=[*TINY, "evaluation.n_envs:2"], resume=True
+        )
+
+
+def test_a_run_whose_agents_cannot_be_built_writes_nothing(tmp_path: Path) -> None:
+    with pytest.raises(experiment.ConfigError, match="bad protagonist settings"):
+        experiment.train(
+            "zoo_configs/adversarial/sac.yml",
+            "Pendulum",
+            log_folder=tmp_path,
+            params=["protagonist.gama:0.9"],
+        )
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_spaces_checkpoints(
@@ -139,6 +156,9 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
         (["adversary.batch_size:'64'"], r"adversary.batch_size must be a number, got '64'"),
         (["nocolon"], r"-params: expected key:value, got 'nocolon'"),
         (["checkpoint_every:0"], r"\[Pendulum\]: checkpoint_every must be >= 1, got 0"),
+        (["episodes_per_agent:0"], r"\[Pendulum\]: episodes_per_agent must be >= 1, got 0"),
+        (["evaluation.n_envs:0"], r"\[Pendulum\] evaluation: n_envs must be >= 1, got 0"),
+        (["evaluation.n_eval_episodes:-1"], r"\[Pendulum\] evaluation: n_eval_episodes must be >= 1, got -1"),
     ],
 )
 def test_config_errors_name_the_file_the_key_and_the_allowed_values(params: list[str], message: str) -> None:
