@@ -2,15 +2,17 @@
 
 Every option after the script name is the zoo's (``python -m sb3_uacer.zoo train -h``), e.g.::
 
-    python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1 -conf zoo_configs/uacer_sac.yml
+    python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1
     python -m sb3_uacer.zoo enjoy --algo uacer_sac --env Pendulum-v1 -f logs --no-render
 
-``-conf zoo_configs/uacer_sac.yml`` names the shipped config from any folder (``sb3_uacer.config_files``).
+``train --algo uacer_sac`` reads the shipped ``zoo_configs/uacer_sac.yml`` unless ``-conf`` names a
+config; ``-conf zoo_configs/...`` names a shipped config from any folder (``sb3_uacer.config_files``).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from collections.abc import Callable, Sequence
 
@@ -27,16 +29,26 @@ except ModuleNotFoundError as error:
 from sb3_uacer.zoo.registration import register
 
 PROG = "python -m sb3_uacer.zoo"
-CONFIG_FLAGS = ("-conf", "--conf-file")
+ALGO = "uacer_sac"
+CONFIG_FLAGS = {"-conf", "--conf-file"}
 SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy}
 
 
-def _shipped_config_paths(options: list[str]) -> list[str]:
-    """``options`` with a ``-conf`` file that is not here replaced by the shipped config of that name."""
+def _zoo_options(script: str, options: list[str]) -> list[str]:
+    """``options`` with each ``-conf`` file that is not here replaced by the shipped config of that name.
+
+    ``train --algo uacer_sac`` without ``-conf`` gets the shipped ``uacer_sac.yml``: the zoo's default,
+    ``hyperparams/<algo>.yml`` inside rl_zoo3, has no entry for an algorithm registered from outside.
+    """
     options = list(options)
     for index, option in enumerate(options[:-1]):
         if option in CONFIG_FLAGS:
             options[index + 1] = str(find_config(options[index + 1]))
+    values = dict(itertools.pairwise(options)) | dict(
+        option.split("=", 1) for option in options if "=" in option
+    )
+    if script == "train" and values.get("--algo") == ALGO and not CONFIG_FLAGS & values.keys():
+        options += ["-conf", str(find_config(f"{ALGO}.yml"))]
     return options
 
 
@@ -47,6 +59,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     parser.add_argument("script", choices=list(SCRIPTS), help="the zoo script to run")
     parser.add_argument("options", nargs=argparse.REMAINDER, help="the zoo script's own options")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help"):  # as the zoo's `train.py --algo`
+        parser.error(f"the zoo script comes first ({' or '.join(SCRIPTS)}): {PROG} train {' '.join(argv)}")
     args = parser.parse_args(argv)
     try:
         keep_freed_memory()
@@ -55,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     register()
     # The zoo's scripts read sys.argv themselves; restore it so that in-process callers see no change.
     saved_argv = sys.argv
-    sys.argv = [f"{PROG} {args.script}", *_shipped_config_paths(args.options)]
+    sys.argv = [f"{PROG} {args.script}", *_zoo_options(args.script, args.options)]
     try:
         SCRIPTS[args.script]()
     finally:

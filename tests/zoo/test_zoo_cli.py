@@ -17,7 +17,7 @@ from stable_baselines3 import SAC
 from sb3_uacer import UACERSAC
 from sb3_uacer.common.aggregation import make_aggregation
 from sb3_uacer.zoo import convert_uacer_sac_params
-from sb3_uacer.zoo.__main__ import main
+from sb3_uacer.zoo.__main__ import _zoo_options, main
 
 CONFIG = str(Path(__file__).parents[2] / "zoo_configs" / "uacer_sac.yml")
 PAPER_TDU = make_aggregation("tdu", beta0=0.85, beta_min=0.15, decay=3.0)
@@ -197,6 +197,44 @@ def test_unknown_script_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
         main(["plot_train"])
     assert excinfo.value.code == 2
     assert "invalid choice: 'plot_train'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", [["--algo", "uacer_sac"], ["--algo=uacer_sac"]])
+def test_train_without_a_config_gets_the_shipped_one(algo: list[str]) -> None:
+    options = [*algo, "--env", "Pendulum-v1"]
+    *given, flag, path = _zoo_options("train", options)
+    assert given == options and flag == "-conf"
+    assert Path(path).read_text() == Path(CONFIG).read_text()
+
+
+@pytest.mark.parametrize(
+    ("script", "options"),
+    [
+        ("train", ["--algo", "uacer_sac", "-conf", CONFIG]),
+        ("train", ["--algo", "uacer_sac", f"--conf-file={CONFIG}"]),
+        ("train", ["--algo", "sac", "--env", "Pendulum-v1"]),
+        ("enjoy", ["--algo", "uacer_sac", "--env", "Pendulum-v1"]),
+    ],
+)
+def test_a_named_config_another_algo_or_enjoy_keep_their_options(script: str, options: list[str]) -> None:
+    assert _zoo_options(script, options) == options
+
+
+def test_a_run_with_no_config_uses_the_shipped_settings(tmp_path: Path) -> None:
+    train(tmp_path, "-n", "60", "-params", "learning_starts:40", "batch_size:16")
+    model = UACERSAC.load(tmp_path / "uacer_sac" / "Pendulum-v1_1" / "Pendulum-v1.zip")
+    assert yaml.safe_load(Path(CONFIG).read_text())["Pendulum-v1"]["learning_rate"] == 1e-3
+    assert model.lr_schedule(1.0) == 1e-3 and model.critic.n_critics == 5  # the shipped config's
+
+
+def test_options_before_the_script_name_the_command_to_type(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        main(["--algo", "uacer_sac", "--env", "Pendulum-v1"])
+    assert excinfo.value.code == 2
+    assert (
+        "the zoo script comes first (train or enjoy): python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1"
+        in capsys.readouterr().err
+    )
 
 
 def test_the_entry_point_sets_glibcs_malloc_before_the_script(monkeypatch: pytest.MonkeyPatch) -> None:
