@@ -67,8 +67,9 @@ COSTS = {
 """The measured step costs (throughput.md's tables)."""
 
 
-def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> tuple[float, str]:
-    """Hours of one run on ``costs.threads`` threads, and its kind (for the summary)."""
+def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> tuple[float, float, str]:
+    """Hours of one run's gradient steps on ``costs.threads`` threads, of the rest (rollouts and sweeps,
+    measured on one thread), and the run's kind (for the summary)."""
     agent = config["protagonist"]
     policy_kwargs = agent.get("policy_kwargs", {})
     if policy_kwargs.get("net_arch") != [256, 256, 256]:
@@ -87,11 +88,9 @@ def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> t
         raise SystemExit(
             f"{config['source']}: no sweep cost measured for {task} with n_envs {n_envs}: see SWEEP_MS"
         )
-    ms = (
-        agents * (gradient_steps * gradient_ms + env_steps * ROLLOUT_MS) + eval_steps * SWEEP_MS[task][n_envs]
-    )
+    other_ms = agents * env_steps * ROLLOUT_MS + eval_steps * SWEEP_MS[task][n_envs]
     kind = f"{'adversarial' if agents == 2 else 'single agent'}, K = {k}{' diverse' if diversity else ''}"
-    return ms / 3.6e6, kind
+    return agents * gradient_steps * gradient_ms / 3.6e6, other_ms / 3.6e6, kind
 
 
 def main() -> None:
@@ -104,22 +103,22 @@ def main() -> None:
     args = parser.parse_args()
     costs = COSTS[args.costs]
     overrides = [] if args.n_envs is None else [f"evaluation.n_envs:{args.n_envs}"]
-    kinds: dict[str, list[float]] = defaultdict(list)
+    one_thread = ONE_THREAD if costs.threads == 2 else 1.0
+    hours: dict[str, list[float]] = defaultdict(list)  # per kind: each run's hours on costs.threads
+    core_hours: dict[str, float] = defaultdict(float)  # per kind: with one thread per run
     for path in args.studies:
         for run in load_study(path).runs:
             config = experiment.load_config(run.config, run.task, [*run.params, *overrides])
-            hours, kind = run_hours(config, run.task, run.n_iterations, costs)
-            kinds[kind].append(hours)
-    one_thread = ONE_THREAD if costs.threads == 2 else 1.0
+            gradient, other, kind = run_hours(config, run.task, run.n_iterations, costs)
+            hours[kind].append(gradient + other)
+            core_hours[kind] += gradient * one_thread + other
     threads = f"{costs.threads} thread{'s' if costs.threads > 1 else ''}"
     print(f"| runs | kind | hours per run ({threads}) | core-hours (1 thread per run) |")
     print("|---|---|---|---|")
-    total = 0.0
-    for kind, hours in sorted(kinds.items()):
-        total += sum(hours)
-        print(f"| {len(hours)} | {kind} | {np.mean(hours):.1f} | {sum(hours) * one_thread:.0f} |")
-    n_runs = sum(len(hours) for hours in kinds.values())
-    print(f"| {n_runs} | all | | {total * one_thread:.0f} |")
+    for kind, runs in sorted(hours.items()):
+        print(f"| {len(runs)} | {kind} | {np.mean(runs):.1f} | {core_hours[kind]:.0f} |")
+    n_runs = sum(len(runs) for runs in hours.values())
+    print(f"| {n_runs} | all | | {sum(core_hours.values()):.0f} |")
 
 
 if __name__ == "__main__":
