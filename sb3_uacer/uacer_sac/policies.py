@@ -150,6 +150,8 @@ class UACERPolicy(ActorChoicePolicy):
             raise ValueError(
                 f"n_critics must be an integer >= 2 (the ensemble std needs two critics), got {n_critics!r}"
             )
+        if not isinstance(diversity, bool):
+            raise ValueError(f"diversity must be True or False, got {diversity!r}")
         if net_arch is None:
             net_arch = list(DEFAULT_NET_ARCH)
         _, critic_arch = get_actor_critic_arch(net_arch)

@@ -164,6 +164,19 @@ class UACERSAC(SAC):
             self._setup_model()
 
     def _setup_model(self) -> None:
+        self.qf_lr_schedule = FloatSchedule(
+            self.learning_rate if self.qf_learning_rate is None else self.qf_learning_rate
+        )
+        self.ent_coef_lr_schedule = FloatSchedule(
+            self.learning_rate if self.ent_coef_learning_rate is None else self.ent_coef_learning_rate
+        )
+        for name, schedule in (
+            ("qf_learning_rate", self.qf_lr_schedule),
+            ("ent_coef_learning_rate", self.ent_coef_lr_schedule),
+        ):
+            if schedule(1.0) < 0:  # SB3 builds the optimisers with learning_rate only: Adam never sees these
+                raise ValueError(f"{name} must be >= 0, got {schedule(1.0)} at the start of training")
+        dtype = compute_dtype(self.precision, self.device)  # refuses bf16 where the hardware lacks it
         if not isinstance(self.aggregation, QAggregation):  # a name given to load(), as the zoo does
             self.aggregation = make_aggregation(self.aggregation, **(self.aggregation_kwargs or {}))
         self.temperature_from_observation = self.ent_coef == "observation"
@@ -175,15 +188,8 @@ class UACERSAC(SAC):
             self.ent_coef = "observation"
         else:
             super()._setup_model()
-        dtype = compute_dtype(self.precision, self.device)
         if dtype != th.float32:
             self.policy.set_compute_dtype(dtype)
-        self.qf_lr_schedule = FloatSchedule(
-            self.learning_rate if self.qf_learning_rate is None else self.qf_learning_rate
-        )
-        self.ent_coef_lr_schedule = FloatSchedule(
-            self.learning_rate if self.ent_coef_learning_rate is None else self.ent_coef_learning_rate
-        )
         # The drawn critic activations become part of the saved policy_kwargs, so load() rebuilds
         # the same architecture before restoring the weights.
         self.policy_kwargs = {**self.policy_kwargs, "critic_activations": self.policy.critic_activations}

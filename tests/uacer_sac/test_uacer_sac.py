@@ -252,6 +252,12 @@ def test_bad_input_gets_clear_errors() -> None:
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=3, critic_activations=[["relu"]]))
     with pytest.raises(ValueError, match=r"unknown critic activations \['gelu'\]"):
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, critic_activations=[["relu"], ["gelu"]]))
+    with pytest.raises(ValueError, match=r"diversity must be True or False, got 'yes'"):
+        make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, diversity="yes"))
+    with pytest.raises(ValueError, match=r"qf_learning_rate must be >= 0, got -0.001 at the start"):
+        make_model(qf_learning_rate=-1e-3)
+    with pytest.raises(ValueError, match=r"ent_coef_learning_rate must be >= 0, got -1.0 at the start"):
+        make_model(ent_coef_learning_rate=lambda progress_remaining: -progress_remaining)
 
 
 def test_twin_min_matches_sb3_sac_target_rule() -> None:
