@@ -80,13 +80,22 @@ def cpu_model() -> str:
     return f"{model} ({' '.join(wanted) or 'no avx512f/bf16/amx flags'})"
 
 
+def synchronize(model: BaseAlgorithm) -> None:
+    """Wait for ``model``'s queued GPU work: UACERSAC queues a step's kernels without a host sync, SB3's
+    SAC syncs on every step (``.item()`` of its losses), so a CUDA timing must wait for both."""
+    if model.device.type == "cuda":
+        th.cuda.synchronize(model.device)
+
+
 def time_env_steps(models: list[BaseAlgorithm], rounds: int, steps: int) -> list[list[float]]:
     """Per model, its env steps/s in each round of ``steps`` env steps of ``learn()``."""
     rates: list[list[float]] = [[] for _ in models]
     for round_ in range(rounds):
         for i, model in enumerate(models):
+            synchronize(model)
             start = time.perf_counter()
             model.learn(steps, reset_num_timesteps=False)
+            synchronize(model)
             rates[i].append(steps / (time.perf_counter() - start))
         print(f"round {round_ + 1}/{rounds} done", file=sys.stderr)
     return rates
@@ -101,8 +110,10 @@ def time_gradient_steps(
         for first in range(0, steps, block):
             for i, model in enumerate(models):
                 for _ in range(min(block, steps - first)):
+                    synchronize(model)
                     start = time.perf_counter()
                     model.train(1, batch_size)
+                    synchronize(model)
                     times[i].append(1000 * (time.perf_counter() - start))
         print(f"round {round_ + 1}/{rounds} done", file=sys.stderr)
     return times
@@ -169,6 +180,7 @@ def main(argv: list[str] | None = None) -> None:
         f"env {args.env}, net 3 x 256, batch {args.batch_size}, {args.threads} torch threads, device "
         f"{args.device}, {args.rounds} rounds x {args.steps} {'gradient' if args.train_only else 'env'} "
         f"steps, malloc {args.malloc}, torch {th.__version__}, {cpu_model()}"
+        + (f", GPU {th.cuda.get_device_name(args.device)}" if th.device(args.device).type == "cuda" else "")
     )
     if args.train_only:
         times = time_gradient_steps(models, args.rounds, args.steps, args.batch_size)
