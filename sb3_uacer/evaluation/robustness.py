@@ -410,7 +410,14 @@ class RobustnessEvalCallback(EventCallback):
             (self.grid.rows, self.grid.row_values),
             (self.grid.columns, self.grid.column_values),
         ):
-            parameter = view.shared_env.physics_parameter(name)
+            try:
+                parameter = view.shared_env.physics_parameter(name)
+            except ValueError as error:
+                raise ValueError(
+                    f"{f'the grid {grid!r}' if isinstance(grid, str) else 'the grid'} varies {name!r}, which "
+                    f"the eval env's task cannot ({error}); "
+                    "grid=None sweeps the task's own grid"
+                ) from None
             for value in values:
                 parameter.check(value)
         self.n_eval_episodes = n_eval_episodes

@@ -268,8 +268,15 @@ def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid):
         RobustnessEvalCallback(AdversaryView("Pendulum"), small_grid)
     with pytest.raises(ValueError, match="'mass' must be > 0"):
         RobustnessEvalCallback(pendulum_view(), RobustnessGrid("mass", (1.0, -1.0), "length", (1.0,)))
-    with pytest.raises(ValueError, match="unknown physics parameter"):
+    with pytest.raises(
+        ValueError, match=r"the grid varies 'mass:pole', .* \(Pendulum: unknown physics parameter"
+    ):
         RobustnessEvalCallback(pendulum_view(), RobustnessGrid("mass:pole", (1.0,), "length", (1.0,)))
+    with pytest.raises(
+        ValueError,
+        match=r"the grid 'WalkerRun' varies 'mass:torso', which the eval env's task cannot .* grid=None",
+    ):
+        RobustnessEvalCallback(pendulum_view(), "WalkerRun")
     with pytest.raises(ValueError, match="No robustness grid"):
         RobustnessEvalCallback(pendulum_view(), "Acrobot")
     with pytest.raises(ValueError, match="n_eval_episodes"):
