@@ -133,12 +133,34 @@ def param_value(key: str, raw: str, source: str = "-params") -> Any:
     except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
         pass
     try:
-        return yaml.load(raw, Loader=_ParamLoader)  # _ParamLoader is a SafeLoader
+        value = yaml.load(raw, Loader=_ParamLoader)  # _ParamLoader is a SafeLoader
     except yaml.YAMLError as error:
         problem = " ".join(str(error).split())
         raise ConfigError(
             f"{source}: {key}: cannot read {raw!r} as a Python literal or as YAML ({problem})"
         ) from None
+    _refuse_glued_keys(f"{source}: {key}: {raw!r}", value)
+    return value
+
+
+def _glued_keys(value: Any) -> list[str]:
+    """The keys of ``value``'s mappings, at any depth, that YAML read from ``key:value`` without a space."""
+    if isinstance(value, dict):
+        glued = [key for key, item in value.items() if item is None and isinstance(key, str) and ":" in key]
+        return glued + [key for item in value.values() for key in _glued_keys(item)]
+    if isinstance(value, list):
+        return [key for item in value for key in _glued_keys(item)]
+    return []
+
+
+def _refuse_glued_keys(where: str, value: Any) -> None:
+    """Raise if YAML read ``{horizon:30}`` as the key ``horizon:30`` with no value (it needs ``horizon: 30``)."""
+    glued = _glued_keys(value)
+    if glued:
+        raise ConfigError(
+            f"{where} reads as the key {glued[0]!r} with no value: YAML needs a space after the colon "
+            f"({glued[0].replace(':', ': ', 1)})"
+        )
 
 
 def set_param(config: dict[str, Any], assignment: str, source: str = "-params") -> None:
@@ -185,6 +207,7 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
     if task not in document:
         listed = [key for key in document if key in TASKS]
         raise ConfigError(f"{path}: no entry for task {task!r}; the file has {', '.join(listed)}")
+    _refuse_glued_keys(f"{path} [{task}]", document[task])
     # one copy per key: YAML anchors share objects between the agents, and one deepcopy keeps them shared
     entry = {key: copy.deepcopy(value) for key, value in {**DEFAULTS, **document[task]}.items()}
     for assignment in params:
@@ -219,10 +242,21 @@ def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str
 
 
 def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
-    """A factory of the run's shared env: QARL's carries the temperature in the observation (0 unless scheduled)."""
-    if config["method"] == "qarl":
-        return lambda: TemperatureEnv(make_shared_env(task, **config["env_kwargs"]))
-    return lambda: make_shared_env(task, **config["env_kwargs"])
+    """A factory of the run's shared env: QARL's carries the temperature in the observation (0 unless scheduled).
+
+    An ``env_kwargs`` the task refuses is a ``ConfigError`` that names the config.
+    """
+
+    def make() -> AdversarialEnv:
+        try:
+            env = make_shared_env(task, **config["env_kwargs"])
+        except (TypeError, ValueError) as error:
+            raise ConfigError(
+                f"{config.get('source', 'config')}: env_kwargs {config['env_kwargs']}: {error}"
+            ) from None
+        return TemperatureEnv(env) if config["method"] == "qarl" else env
+
+    return make
 
 
 def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: int) -> Path:

@@ -158,6 +158,16 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
         (["checkpoint_every:0"], r"\[Pendulum\]: checkpoint_every must be >= 1, got 0"),
         (["episodes_per_agent:0"], r"\[Pendulum\]: episodes_per_agent must be >= 1, got 0"),
         (["evaluation.n_envs:0"], r"\[Pendulum\] evaluation: n_envs must be >= 1, got 0"),
+        (
+            ["env_kwargs:{horizon:30}"],
+            r"-params: env_kwargs: '\{horizon:30\}' reads as the key 'horizon:30' with no value: YAML needs a "
+            r"space after the colon \(horizon: 30\)",
+        ),
+        (
+            ["env_kwargs:{horizon: 0}"],
+            r"\[Pendulum\]: env_kwargs \{'horizon': 0\}: Pendulum: horizon must be an integer >= 1",
+        ),
+        (["env_kwargs:{bodies: [pole]}"], r"\[Pendulum\]: env_kwargs .*unexpected keyword argument 'bodies'"),
         (["evaluation.n_eval_episodes:-1"], r"\[Pendulum\] evaluation: n_eval_episodes must be >= 1, got -1"),
     ],
 )
@@ -165,7 +175,18 @@ def test_config_errors_name_the_file_the_key_and_the_allowed_values(params: list
     path = "zoo_configs/adversarial/rarl_uacer.yml"
     with pytest.raises(experiment.ConfigError, match=message) as error:
         experiment.build_trainer(experiment.load_config(path, "Pendulum", params), "Pendulum")
-    assert "nocolon" in params or path in str(error.value)
+    assert str(error.value).startswith("-params: ") or path in str(
+        error.value
+    )  # a -params error names -params
+
+
+def test_a_key_glued_to_its_value_in_a_file_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "glued.yml"
+    path.write_text("Pendulum:\n  method: rarl\n  protagonist: {policy_kwargs: {n_critics:3}}\n")
+    with pytest.raises(
+        experiment.ConfigError, match=r"glued.yml \[Pendulum\] reads as the key 'n_critics:3'"
+    ):
+        experiment.load_config(path, "Pendulum")
 
 
 def test_unknown_or_missing_task() -> None:
