@@ -259,6 +259,36 @@ def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
     return make
 
 
+RESUMABLE_CHANGES = ("n_iterations", "checkpoint_every", "source")
+"""The config keys a resumed run may change: the budget, the checkpoint spacing, the path it was named by."""
+
+
+def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` as ``{"a.b": 1}`` (an empty mapping stays a value)."""
+    if isinstance(value, dict) and value:
+        return {
+            key: item for name, sub in value.items() for key, item in _flat(sub, f"{prefix}{name}.").items()
+        }
+    return {prefix.removesuffix("."): value}
+
+
+def changed_settings(saved: dict[str, Any], config: dict[str, Any]) -> list[str]:
+    """What ``config`` changes of a run's ``saved`` config (its ``config.json``), as ``key: old -> new``.
+
+    A key the saved config lacks counts only if its value is not the default (older versions did not
+    write every default); ``RESUMABLE_CHANGES`` are left out.
+    """
+    old, new = _flat(saved), _flat(json.loads(json.dumps(config, default=str)))
+    defaults = _flat(json.loads(json.dumps(DEFAULTS)))
+    changes = []
+    for key in sorted(old.keys() | new.keys()):
+        if key.split(".")[0] in RESUMABLE_CHANGES or (key not in old and new[key] == defaults.get(key)):
+            continue
+        if old.get(key, "(not set)") != new.get(key, "(not set)"):
+            changes.append(f"{key}: {old.get(key, '(not set)')!r} -> {new.get(key, '(not set)')!r}")
+    return changes
+
+
 def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: int) -> Path:
     return Path(log_folder) / task / config["label"] / f"seed_{seed}"
 
@@ -402,6 +432,14 @@ def train(
     if resume:
         if not (checkpoint / "LATEST").is_file():
             raise ConfigError(f"--resume: no checkpoint in {checkpoint}")
+        saved = folder / "config.json"
+        changes = changed_settings(json.loads(saved.read_text())["config"], config) if saved.is_file() else []
+        if changes:
+            raise ConfigError(
+                f"--resume: {config['source']} differs from the run's own config ({saved}): "
+                f"{'; '.join(changes)}. Resume with the run's settings (only "
+                f"{', '.join(RESUMABLE_CHANGES[:2])} may change), or start another --seed"
+            )
         trainer = AdversarialTrainer.load(checkpoint, env=task_env(task, config), device=device, **options)
         trainer.n_iterations = config["n_iterations"]
     else:

@@ -96,6 +96,43 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         )
 
 
+def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Path) -> None:
+    config = "zoo_configs/adversarial/sac.yml"
+    experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY, progress_bar=False)
+    run = tmp_path / "Pendulum" / "sac" / "seed_0"
+    written = {name: (run / name).read_text() for name in ("config.json", "command.txt")}
+    changed = [*TINY, "protagonist.learning_rate:0.5", "env_kwargs:{horizon: 40}"]
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"--resume: .*sac.yml \[Pendulum\] differs from the run's own config \(.*config.json\): "
+        r"env_kwargs.horizon: 30 -> 40; protagonist.learning_rate: 0.001 -> 0.5\. Resume with the run's "
+        r"settings \(only n_iterations, checkpoint_every may change\)",
+    ):
+        experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=changed, resume=True)
+    assert {name: (run / name).read_text() for name in written} == written
+
+
+def test_changed_settings_leave_out_the_budget_and_the_defaults_older_runs_did_not_write() -> None:
+    saved = {
+        "method": "rarl",
+        "n_iterations": 5,
+        "protagonist": {"gamma": 0.9, "policy_kwargs": {"n_critics": 5}},
+    }
+    same = {**saved, "n_iterations": 10, "checkpoint_every": 1, "source": "elsewhere.yml", "evaluation": {}}
+    assert experiment.changed_settings(saved, same) == []
+    other = {
+        "method": "rarl",
+        "checkpoint_every": 3,
+        "protagonist": {"policy_kwargs": {"n_critics": 3}},
+        "seed": 1,
+    }
+    assert experiment.changed_settings(saved, other) == [
+        "protagonist.gamma: 0.9 -> '(not set)'",
+        "protagonist.policy_kwargs.n_critics: 5 -> 3",
+        "seed: '(not set)' -> 1",
+    ]
+
+
 def test_a_run_whose_agents_cannot_be_built_writes_nothing(tmp_path: Path) -> None:
     with pytest.raises(experiment.ConfigError, match="bad protagonist settings"):
         experiment.train(
