@@ -26,14 +26,14 @@ net, x = EnsembleMLP(5, 4, [256] * 3), th.randn(256, 4)  # K = 5, 3 x 256, batch
 for _ in range(20):
     net(x).sum().backward()
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(10):
+for _ in range(30):  # the setting's few faults are one-off re-faults, glibc's defaults fault on every pass
     net(x).sum().backward()
 print(applied, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 """
 
 
 def page_faults(mode: str) -> tuple[bool, int]:
-    """(applied, minor page faults) of 10 forward and backward passes of a K = 5 ensemble, in a fresh process."""
+    """(applied, minor page faults) of 30 forward and backward passes of a K = 5 ensemble, in a fresh process."""
     settings = {*allocator.USER_SETTINGS, allocator.OPT_OUT}
     env = {name: value for name, value in os.environ.items() if name not in settings}
     out = subprocess.run(
@@ -47,7 +47,9 @@ def test_it_removes_most_page_faults_of_ensemble_passes() -> None:
     applied, kept = page_faults("keep")
     _, default = page_faults("default")
     assert applied
-    assert default > 1000  # glibc's defaults give the 1.3 MB blocks back to the OS on every pass
+    # glibc's defaults give the 1.3 MB blocks back to the OS on every pass: 7,680-26,048 faults in 10
+    # processes on the AMD EPYC, against 0-961 with the setting (with 10 passes the two came within 3.4x)
+    assert default > 3000
     assert kept * 4 < default
 
 
