@@ -14,7 +14,10 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_uacer import UACERSAC
+from sb3_uacer.adversarial import MixedNEActor, MixedNELD
 from sb3_uacer.common.aggregation import make_aggregation
+from sb3_uacer.common.policies import ActorChoicePolicy
+from sb3_uacer.uacer_sac import UACERPolicy
 
 TINY = dict(net_arch=[16, 16], n_critics=3)
 
@@ -295,6 +298,36 @@ def test_actor_learning_starts_delays_actor_and_temperature() -> None:
     assert not all(th.equal(a, b) for a, b in zip(actor_before, model.actor.parameters(), strict=True))
     with pytest.raises(ValueError, match="actor_learning_starts must be >= 0, got -1"):
         make_model(actor_learning_starts=-1)
+
+
+def test_the_policy_alone_saves_and_loads_as_an_sb3_policy(tmp_path: Path) -> None:
+    """``model.policy.save`` / ``Policy.load`` (SB3's way to ship a policy without the algorithm) rebuild
+    the drawn critic activations, the initialisation settings and, for ``ActorChoicePolicy``, the actor."""
+    model = make_model(policy_kwargs=dict(net_arch=[16, 16], n_critics=3, init_noise=0.3))
+    model.learn(40)
+    model.policy.save(tmp_path / "policy.pth")
+    loaded = UACERPolicy.load(tmp_path / "policy.pth")
+    assert loaded.critic_activations == model.policy.critic_activations
+    assert (loaded.diversity, loaded.init_noise, loaded.critic.n_critics) == (True, 0.3, 3)
+    expected = model.policy.state_dict()
+    assert all(th.equal(value, expected[name]) for name, value in loaded.state_dict().items())
+    obs = np.random.default_rng(0).uniform(-1, 1, (5, 3)).astype(np.float32)
+    np.testing.assert_array_equal(
+        loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
+    )
+
+    sac = SAC(
+        ActorChoicePolicy,
+        "Pendulum-v1",
+        policy_kwargs={**MixedNELD.policy_kwargs("protagonist"), "net_arch": [16]},
+    )
+    sac.policy.save(tmp_path / "mixedne.pth")
+    actor = ActorChoicePolicy.load(tmp_path / "mixedne.pth").actor
+    assert type(actor) is MixedNEActor and type(actor.optimizer) is type(sac.actor.optimizer)
+    np.testing.assert_array_equal(
+        ActorChoicePolicy.load(tmp_path / "mixedne.pth").predict(obs, deterministic=True)[0],
+        sac.predict(obs, deterministic=True)[0],
+    )
 
 
 def test_load_resolves_an_aggregation_name_override(tmp_path: Path) -> None:
