@@ -9,11 +9,14 @@ import pytest
 import torch as th
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import AdversarialMethod, CheckpointEveryIterations, IterationCallback, Phase
 from sb3_uacer.envs import AdversaryView, ProtagonistView
+from sb3_uacer.envs.registration import make_shared_env
+from sb3_uacer.envs.temperature import TemperatureEnv
 
 HORIZON = 40
 TINY = dict(learning_starts=30, batch_size=16, policy_kwargs=dict(net_arch=[16], n_critics=2))
@@ -323,6 +326,28 @@ def test_bad_input_is_reported_before_training() -> None:
         AdversarialTrainer(protagonist, other_task)
     with pytest.raises(FileNotFoundError, match="no checkpoint in"):
         AdversarialTrainer.load("/nonexistent/run", env="Pendulum")
+
+
+def test_models_that_do_not_fit_one_shared_env_are_refused() -> None:
+    _, adversary = models()
+    two_envs = UACERSAC("MlpPolicy", make_vec_env(lambda: ProtagonistView("Pendulum"), n_envs=2), **TINY)
+    with pytest.raises(
+        ValueError, match=r"the protagonist must learn on one environment \(a DummyVecEnv of one"
+    ):
+        AdversarialTrainer(two_envs, adversary)
+    with_temperature = ProtagonistView(lambda: TemperatureEnv(make_shared_env("Pendulum")))
+    with pytest.raises(
+        ValueError, match=r"observation spaces differ: protagonist Box\(.*\(4,\).*adversary Box"
+    ):
+        AdversarialTrainer(UACERSAC("MlpPolicy", with_temperature, **TINY), adversary)
+    pushing_two_bodies = UACERSAC(
+        "MlpPolicy", AdversaryView("InvertedPendulum", bodies=["pole", "cart"]), **TINY
+    )
+    pendulum = UACERSAC("MlpPolicy", ProtagonistView("InvertedPendulum"), **TINY)
+    with pytest.raises(
+        ValueError, match=r"the adversary's action space Box\(.*\(4,\).* is not the one the protagonist's"
+    ):
+        AdversarialTrainer(pendulum, pushing_two_bodies)
 
 
 def test_any_sb3_off_policy_model_on_either_side() -> None:
