@@ -115,6 +115,30 @@ def test_a_single_seed_without_worst_case_degrades_gracefully(tmp_path):
     assert (tmp_path / "out" / "stability.md").read_text().splitlines()[2] == "| SAC | **20.000 (n=1)** |"
 
 
+def test_runs_broken_as_a_killed_study_leaves_them_are_named_and_left_out(tmp_path):
+    root = tmp_path / "runs"
+    _run(root, "Pendulum", "SAC", 0, [5.0, 4.0], 60.0)
+    _run(root, "Pendulum", "SAC", 1, [6.0], float("nan"), n_critics=2.5)
+    RobustnessRecord.empty(GRID, 1, False, 0).save(root / "Pendulum" / "SAC" / "seed_2" / "robustness.npz")
+    (root / "Pendulum" / "SAC" / "seed_2" / "worst_case.json").write_text('{"mean_return": ')  # cut short
+    (root / "Pendulum" / "SAC" / "seed_3").mkdir()
+    (root / "Pendulum" / "SAC" / "seed_3" / "worst_case.json").write_text("[1, 2]")
+    result = report(root, tmp_path / "out")
+    seeds = [root / "Pendulum" / "SAC" / f"seed_{n}" for n in range(4)]
+    for note in (
+        f"{seeds[1] / 'worst_case.json'}: no finite mean_return; ignored",
+        f"{seeds[1] / 'config.json'}: n_critics 2.5 is not an integer; ignored",
+        f"{seeds[2] / 'robustness.npz'}: no evaluation yet; ignored",
+        f"{seeds[3] / 'worst_case.json'}: not a JSON object; ignored",
+        f"{seeds[3]}: no robustness.npz and no worst_case.json; skipped",
+    ):
+        assert note in result.notes
+    assert any(note.startswith(f"{seeds[2] / 'worst_case.json'}: unreadable (") for note in result.notes)
+    runs, _ = load_runs(root)
+    assert sorted(run.seed for run in runs) == [0, 1]  # seed 1 keeps its record; 2 and 3 have nothing left
+    assert "60.000 (n=1)" in (tmp_path / "out" / "worst_case.md").read_text()  # seed 1's NaN left out
+
+
 def test_an_empty_runs_folder_gives_a_report_with_a_note_and_a_missing_one_raises(tmp_path):
     (tmp_path / "runs").mkdir()
     result = report(tmp_path / "runs", tmp_path / "out")
