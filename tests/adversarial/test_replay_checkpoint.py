@@ -146,6 +146,17 @@ def test_restore_checks_the_layout_and_the_version(tmp_path: Path) -> None:
         ReplayCheckpointer("LATEST").restore("agent", make_buffer("box", size=60), folder)
     with pytest.raises(ValueError, match="into an empty buffer, got pos 5"):
         ReplayCheckpointer("LATEST").restore("agent", buffer, folder)
+    (segment,) = (folder.parent / SEGMENTS / "agent").glob("*.npz")  # a torn or foreign segment file
+    with np.load(segment) as stored:
+        rows = {field: stored[field] for field in stored.files}
+    np.savez(segment, **{**rows, "rewards": rows["rewards"][:-1]})
+    with pytest.raises(
+        ValueError, match=r"\.npz: rewards has shape \(4, 1\) and dtype float32, expected \(5, 1\)"
+    ):
+        ReplayCheckpointer("LATEST").restore("agent", make_buffer("box"), folder)
+    np.savez(segment, **{field: value for field, value in rows.items() if field != "dones"})
+    with pytest.raises(ValueError, match=r"\.npz holds \[.*\], expected \[.*'dones'"):
+        ReplayCheckpointer("LATEST").restore("agent", make_buffer("box"), folder)
     path = folder / manifest_name("agent")
     path.write_text(path.read_text().replace('"version": 1', '"version": 7'))
     with pytest.raises(ValueError, match=r"format 'sb3_uacer.replay_buffer' version 7; this sb3_uacer reads"):
