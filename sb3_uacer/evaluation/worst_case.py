@@ -93,16 +93,6 @@ class WorstCaseProtocol:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
-    def differences(self, other: dict[str, Any] | None) -> list[str]:
-        """The settings (all but the per-run seed) in which ``other`` (a ``to_dict()``) differs from this one."""
-        mine = self.to_dict()
-        theirs = other or {}
-        return [
-            f"{key} {mine[key]!r} vs {theirs.get(key)!r}"
-            for key in mine
-            if key != "seed" and mine[key] != theirs.get(key)
-        ]
-
 
 @dataclass(frozen=True)
 class EvaluationResult:
