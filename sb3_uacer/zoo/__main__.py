@@ -26,10 +26,9 @@ try:
 except ModuleNotFoundError as error:
     raise missing_extra(error, "zoo", "sb3_uacer.zoo (the RL Baselines3 Zoo's scripts)") from error
 
-from sb3_uacer.zoo.registration import register
+from sb3_uacer.zoo.registration import ALGO_NAME, register
 
 PROG = "python -m sb3_uacer.zoo"
-ALGO = "uacer_sac"
 CONFIG_FLAGS = {"-conf", "--conf-file"}
 SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy}
 
@@ -47,8 +46,8 @@ def _zoo_options(script: str, options: list[str]) -> list[str]:
     values = dict(itertools.pairwise(options)) | dict(
         option.split("=", 1) for option in options if "=" in option
     )
-    if script == "train" and values.get("--algo") == ALGO and not CONFIG_FLAGS & values.keys():
-        options += ["-conf", str(find_config(f"{ALGO}.yml"))]
+    if script == "train" and values.get("--algo") == ALGO_NAME and not CONFIG_FLAGS & values.keys():
+        options += ["-conf", str(find_config(f"{ALGO_NAME}.yml"))]
     return options
 
 
