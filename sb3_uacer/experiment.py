@@ -259,8 +259,8 @@ def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
     return make
 
 
-RESUMABLE_CHANGES = ("n_iterations", "checkpoint_every", "source")
-"""The config keys a resumed run may change: the budget, the checkpoint spacing, the path it was named by."""
+RESUMABLE_CHANGES = ("n_iterations", "checkpoint_every")
+"""The config keys a resumed run may change: the budget and the checkpoint spacing."""
 
 
 def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -276,16 +276,18 @@ def changed_settings(saved: dict[str, Any], config: dict[str, Any]) -> list[str]
     """What ``config`` changes of a run's ``saved`` config (its ``config.json``), as ``key: old -> new``.
 
     A key the saved config lacks counts only if its value is not the default (older versions did not
-    write every default); ``RESUMABLE_CHANGES`` are left out.
+    write every default); ``RESUMABLE_CHANGES`` and ``source`` (the path the config was named by) are
+    left out.
     """
     old, new = _flat(saved), _flat(json.loads(json.dumps(config, default=str)))
     defaults = _flat(json.loads(json.dumps(DEFAULTS)))
     changes = []
     for key in sorted(old.keys() | new.keys()):
-        if key.split(".")[0] in RESUMABLE_CHANGES or (key not in old and new[key] == defaults.get(key)):
+        if key.split(".")[0] in (*RESUMABLE_CHANGES, "source"):
             continue
-        if old.get(key, "(not set)") != new.get(key, "(not set)"):
-            changes.append(f"{key}: {old.get(key, '(not set)')!r} -> {new.get(key, '(not set)')!r}")
+        before, after = old.get(key, "(not set)"), new.get(key, "(not set)")
+        if before != after and not (key not in old and after == defaults.get(key)):
+            changes.append(f"{key}: {before!r} -> {after!r}")
     return changes
 
 
@@ -438,7 +440,7 @@ def train(
             raise ConfigError(
                 f"--resume: {config['source']} differs from the run's own config ({saved}): "
                 f"{'; '.join(changes)}. Resume with the run's settings (only "
-                f"{', '.join(RESUMABLE_CHANGES[:2])} may change), or start another --seed"
+                f"{', '.join(RESUMABLE_CHANGES)} may change), or start another --seed"
             )
         trainer = AdversarialTrainer.load(checkpoint, env=task_env(task, config), device=device, **options)
         trainer.n_iterations = config["n_iterations"]
