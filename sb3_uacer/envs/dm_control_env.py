@@ -15,7 +15,7 @@ than dm_control's ``flat_observation`` followed by a cast. Seeding matches shimm
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -32,6 +32,9 @@ except ModuleNotFoundError as error:
 
 from sb3_uacer.envs.core import Step
 from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 def _flatten(observation: Mapping[str, np.ndarray], ravel: bool) -> np.ndarray:
@@ -88,10 +91,20 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
             horizon=horizon,
             render_mode=render_mode,
         )
-        self._bind_model(physics.model.ptr, physics.data.ptr, bodies)
         self._physics = physics
+        self._bind_bodies(bodies)
         self._render_kwargs = dict(render_kwargs or {})
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._dm_env.control_timestep())}
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The live MuJoCo model (what perturbations edit)."""
+        return self._physics.model.ptr
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The live MuJoCo simulation state."""
+        return self._physics.data.ptr
 
     @property
     def physics(self) -> Any:

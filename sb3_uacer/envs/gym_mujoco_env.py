@@ -12,7 +12,7 @@ from gymnasium import spaces
 from sb3_uacer.common.optional import missing_extra
 
 try:
-    import mujoco  # noqa: F401  (first: gymnasium's own error for it names gymnasium's extra, not ours)
+    import mujoco  # first: gymnasium's own error for it names gymnasium's extra, not ours
     from gymnasium.envs.mujoco import MujocoEnv
 except ModuleNotFoundError as error:
     raise missing_extra(error, "mujoco", "The Gymnasium MuJoCo tasks (Hopper, Walker2d, ...)") from error
@@ -63,8 +63,18 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
             horizon=horizon,
             render_mode=render_mode,
         )
-        self._bind_model(task.model, task.data, bodies)
+        self._bind_bodies(bodies)
         self.metadata = {**self.metadata, "render_fps": task.metadata["render_fps"]}
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The live MuJoCo model (what perturbations edit)."""
+        return self._task.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The live MuJoCo simulation state."""
+        return self._task.data
 
     def _reset_task(self, seed: int | None, options: dict[str, Any] | None) -> tuple[np.ndarray, dict]:
         observation, info = self._task.reset(seed=seed, options=options)

@@ -71,10 +71,8 @@ class MujocoAdversarialEnv(AdversarialEnv):
     unless the edit is written under the reference protocol (``perturb(..., protocol="reference")``).
     """
 
-    def _bind_model(self, model: mujoco.MjModel, data: mujoco.MjData, bodies: Sequence[str]) -> None:
-        """Remember the model and where the force components go; subclasses call this once built."""
-        self._model = model
-        self._data = data
+    def _bind_bodies(self, bodies: Sequence[str]) -> None:
+        """Remember where the force components go; subclasses call this once ``model`` is live."""
         self._const_scratch: mujoco.MjData | None = None
         if isinstance(bodies, str) or len(bodies) == 0:
             raise ValueError(
@@ -84,29 +82,31 @@ class MujocoAdversarialEnv(AdversarialEnv):
         rows = [self._element_id("body", body) for body in self.bodies]
         # Flat xfrc_applied indices of (x, z) per body, in adversary-action order.
         self._force_index = [index for row in rows for index in (6 * row, 6 * row + 2)]
-        self._xfrc = data.xfrc_applied.reshape(-1)
 
+    # ``model`` and ``data`` are looked up in the task on every use, never cached: a copy of the env
+    # (deepcopy, pickle; Gymnasium's MuJoCo tasks rebuild themselves then) must edit and push its
+    # own simulation, not a detached copy of the original's arrays.
     @property
     def model(self) -> mujoco.MjModel:
         """The live MuJoCo model (what perturbations edit)."""
-        return self._model
+        raise NotImplementedError
 
     @property
     def data(self) -> mujoco.MjData:
         """The live MuJoCo simulation state."""
-        return self._data
+        raise NotImplementedError
 
     def _apply_adversary(self, force: list[float]) -> None:
-        xfrc = self._xfrc
+        xfrc = self.data.xfrc_applied.reshape(-1)
         xfrc.fill(0.0)
         for index, value in zip(self._force_index, force, strict=True):
             xfrc[index] = value
 
     def _element_id(self, prefix: str, name: str) -> int:
         objtype, count, word = _ELEMENTS[prefix]
-        element_id = mujoco.mj_name2id(self._model, objtype, name)
+        element_id = mujoco.mj_name2id(self.model, objtype, name)
         if element_id < 0:
-            names = [mujoco.mj_id2name(self._model, objtype, i) for i in range(getattr(self._model, count))]
+            names = [mujoco.mj_id2name(self.model, objtype, i) for i in range(getattr(self.model, count))]
             raise ValueError(
                 f"{self.task_name}: unknown {word} {name!r}; the {word} names are {[n for n in names if n]}"
             )
@@ -121,7 +121,7 @@ class MujocoAdversarialEnv(AdversarialEnv):
         elif field == "friction":
             field, column = "geom_friction", 0
         prefix = field.split("_", 1)[0]
-        array = getattr(self._model, field, None)
+        array = getattr(self.model, field, None)
         if prefix not in _ELEMENTS or not isinstance(array, np.ndarray):
             raise ValueError(f"{self.task_name}: unknown physics parameter {name!r}; use {PARAMETER_HELP}")
         if element:
@@ -139,5 +139,5 @@ class MujocoAdversarialEnv(AdversarialEnv):
         running simulation's. On the nominal model it reproduces the compiled values bit for bit.
         """
         if self._const_scratch is None:
-            self._const_scratch = mujoco.MjData(self._model)
-        mujoco.mj_setConst(self._model, self._const_scratch)
+            self._const_scratch = mujoco.MjData(self.model)
+        mujoco.mj_setConst(self.model, self._const_scratch)

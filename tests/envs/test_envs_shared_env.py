@@ -1,5 +1,8 @@
 """The shared two-player env: plain-task equivalence, the force, determinism, episode rules, errors."""
 
+import copy
+import pickle
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -289,3 +292,27 @@ def test_pendulum_disturbance_enters_the_dynamics_but_not_the_cost():
     new_th = th + new_thdot * 0.05
     np.testing.assert_allclose(observation, [np.cos(new_th), np.sin(new_th), new_thdot], rtol=1e-5)
     assert reward == pytest.approx(-(th**2 + 0.1 * thdot**2 + 0.001 * 1.5**2), rel=1e-5)
+
+
+@pytest.mark.parametrize("name", ["WalkerRun", "Hopper"])
+@pytest.mark.parametrize("duplicate", ["deepcopy", "pickle"])
+def test_a_copied_env_pushes_its_own_bodies(name, duplicate, random_actions):
+    """A deep copy or an unpickled env applies the force to its own simulation, as the original does.
+
+    (Gymnasium's MuJoCo tasks rebuild themselves when copied, so both are reset before stepping.)
+    """
+    original = make_shared_env(name)
+    original.reset(seed=5)
+    copied = copy.deepcopy(original) if duplicate == "deepcopy" else pickle.loads(pickle.dumps(original))
+    unpushed = make_shared_env(name)
+    for env in (original, copied, unpushed):
+        env.reset(seed=5)
+    push = np.ones(original.adversary_action_space.shape, dtype=np.float32)
+    for action in random_actions(original.protagonist_action_space, 20):
+        expected, *_ = original.step(action, push)
+        observation, *_ = copied.step(action, push)
+        np.testing.assert_array_equal(observation, expected)
+        np.testing.assert_array_equal(copied.data.xfrc_applied, original.data.xfrc_applied)
+        assert np.abs(copied.data.xfrc_applied).sum() > 0
+        unpushed_observation, *_ = unpushed.step(action, np.zeros_like(push))
+    assert not np.array_equal(unpushed_observation, expected)
