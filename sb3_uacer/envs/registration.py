@@ -39,7 +39,7 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     "CheetahRun": (
         _DM_CONTROL,
-        {"domain": "cheetah", "task": "run", "bodies": ("bfoot", "ffoot", "torso"), "max_force": 1.0},
+        {"domain": "cheetah", "task": "run", "bodies": ("torso", "bfoot", "ffoot"), "max_force": 1.0},
     ),
     # [choice] the dense-reward swing-up, for budgets at which the sparse one never sees a reward
     # (the small study of benchmarks/); the force and the robustness grid are cartpole's of Table II.

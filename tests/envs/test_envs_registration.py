@@ -17,7 +17,7 @@ DEFAULTS = {
     "CartpoleSwingupSparse": (("pole_1",), 0.005, 500, 5),
     "WalkerRun": (("right_foot", "left_foot"), 1.0, 500, 24),
     "HopperHop": (("foot", "torso"), 1.0, 500, 15),
-    "CheetahRun": (("bfoot", "ffoot", "torso"), 1.0, 500, 17),
+    "CheetahRun": (("torso", "bfoot", "ffoot"), 1.0, 500, 17),
     "CartpoleSwingup": (("pole_1",), 0.005, 500, 5),
     "InvertedPendulum": (("pole",), 5.0, 1000, 4),
     "HalfCheetah": (("torso", "bfoot", "ffoot"), 5.0, 1000, 17),

@@ -184,7 +184,7 @@ def test_dm_control_episodes_end_at_the_horizon_or_where_the_task_says(monkeypat
 def test_spaces_and_attributes_a_trainer_needs():
     env = make_shared_env("CheetahRun")
     assert env.task_name == "CheetahRun" and env.horizon == 500 and env.max_force == 1.0
-    assert env.bodies == ("bfoot", "ffoot", "torso")
+    assert env.bodies == ("torso", "bfoot", "ffoot")  # the reference code's order
     assert env.protagonist_action_space == gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
     assert env.adversary_action_space == gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
     assert env.observation_space == gym.spaces.Box(-np.inf, np.inf, (17,), np.float32)
