@@ -24,11 +24,28 @@ that SAC's ``actor.optimizer.step()`` takes the protagonist's SGLD step and then
 update, with the Q function (SAC's min over its two critics, UACERSAC's aggregate) that the
 ``mixedne-ld`` method binds at setup.
 
-Deliberate differences from the reference, where its choice is an accident of its code: it updates
-both actors before the critic in each step (SB3 updates the critic first), its TD target draws the
-"adversary" action from the protagonist's policy (here from the adversary's), and its thermal
-noise decays as ``(1 - 5e-5)^(t / 2)``, the paper writes ``t`` (the default here;
-``actor_optimizer_kwargs={"noise_time_scale": 0.5}`` gives the reference's).
+The actors' SGLD settings are the reference code's (``REFERENCE_SGLD_KWARGS``; the method's
+``policy_kwargs`` give them), which differ from the paper's table (``PAPER_SGLD_KWARGS``):
+
+- its thermal noise is decayed twice: by the optimiser, ``(1 - 5e-5)^t`` over its own steps t, and by
+  ``sac_ld.py``, which after every gradient step j (critic-only ones included) overwrites the
+  optimiser's base noise with ``1e-3 (1 - 5e-5)^(j / 2)``. The actors step from the ~667th gradient
+  step on (from 5000 transitions, updates from 3000, one per 3 env steps), so at the actors' step t
+  the noise is ``1e-3 (1 - 5e-5)^(1.5 t + 333)``: ``noise_time_scale=1.5`` from ``noise=9.835e-4``.
+  The paper writes ``1e-3 (1 - 5e-5)^t``;
+- its SGLD learning rate decays as ``(1 - 1e-5)^t`` (``lr_decay=1e-5``; the paper lists no decay), and
+  its actor learning rate is 3e-4 (``setup_sgld_sac_agent.py``; the paper's table gives 1e-4 for
+  "SAC and SAC MixedNE-LD"): the shipped configs set ``learning_rate: 3e-4``.
+
+The mix is the reference's in the env's units: ``(1 - delta) a_theta + delta F tanh(u)`` with
+``a_theta`` the protagonist's action in its action space, so on a protagonist action space other than
+[-1, 1] the adversary's share is still delta F, not delta F times the half-range.
+
+Deliberate differences from the reference, where its choice is an accident of its code or SB3's
+order: it updates both actors (and their temperatures, from a fresh sample after the protagonist's
+step) before the critic in each step, so its TD target uses the updated temperature (SB3 updates the
+critic first, and the protagonist's temperature from the sample of its actor loss); and its TD target
+draws the "adversary" action from the protagonist's policy (here from the adversary's).
 """
 
 from __future__ import annotations
@@ -50,8 +67,16 @@ if TYPE_CHECKING:
 
     from sb3_uacer.adversarial.trainer import AdversarialTrainer
 
-SGLD_KWARGS: dict[str, float] = {"beta": 0.999, "eps": 1e-8, "noise": 1e-3, "noise_decay": 5e-5}
-"""The paper's SGLD settings for both actors (the learning rate is the agent's actor learning rate)."""
+PAPER_SGLD_KWARGS: dict[str, float] = {"beta": 0.999, "eps": 1e-8, "noise": 1e-3, "noise_decay": 5e-5}
+"""The paper table's SGLD settings for both actors (the learning rate is the agent's actor learning rate)."""
+
+REFERENCE_SGLD_KWARGS: dict[str, float] = {
+    **PAPER_SGLD_KWARGS,
+    "noise": 9.835e-4,  # 1e-3 (1 - 5e-5)^333: the reference's decay over its ~667 critic-only steps
+    "noise_time_scale": 1.5,
+    "lr_decay": 1e-5,
+}
+"""The reference code's SGLD settings (see the module docstring), what ``MixedNELD.policy_kwargs`` gives."""
 
 QFunction = Callable[[th.Tensor, th.Tensor], th.Tensor]
 """``(observations, actions) -> Q`` of shape (batch,), as the agent's actor loss uses it."""
@@ -141,6 +166,10 @@ class MixedNEActor(Actor):
         self.adversary_ent_coef_learning_rate = adversary_ent_coef_learning_rate
         self.log_adversary_ent_coef = th.nn.Parameter(th.tensor(math.log(adversary_ent_coef)))
         self.target_entropy = -float(self.action_space.shape[0])
+        low = th.as_tensor(self.action_space.low, dtype=th.float32)
+        high = th.as_tensor(self.action_space.high, dtype=th.float32)
+        self.register_buffer("_action_half", (high - low) / 2, persistent=False)
+        self.register_buffer("_center_over_half", (high + low) / (high - low), persistent=False)
         self.adversary_active = False
         self.q_function: QFunction | None = None
         self.batch_observations: PyTorchObs | None = None
@@ -160,7 +189,13 @@ class MixedNEActor(Actor):
         return float(self.log_adversary_ent_coef.detach().exp())
 
     def _mix(self, action: th.Tensor, adversary_action: th.Tensor) -> th.Tensor:
-        return (1.0 - self.delta) * action + self.delta * self.adversary_bound * adversary_action
+        """``(1 - delta) a + delta F u`` in the env's units, written in the normalised space SB3 acts in.
+
+        With the protagonist's box ``center +- half``, an env action ``center + half a``, so the mix
+        is ``(1 - delta) a + (delta F u - delta center) / half`` there ([-1, 1]: ``... + delta F u``).
+        """
+        scale = (self.delta * self.adversary_bound) / self._action_half
+        return (1.0 - self.delta) * action + scale * adversary_action - self.delta * self._center_over_half
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         action = super().forward(obs, deterministic)
@@ -265,7 +300,7 @@ class MixedNELD(AdversarialMethod):
         return {
             "actor_class": MixedNEActor,
             "actor_optimizer_class": PreconditionedSGLD,
-            "actor_optimizer_kwargs": dict(SGLD_KWARGS),
+            "actor_optimizer_kwargs": dict(REFERENCE_SGLD_KWARGS),
         }
 
     def _actor(self, trainer: AdversarialTrainer) -> MixedNEActor:

@@ -37,8 +37,9 @@ class PreconditionedSGLD(Optimizer):
     optimiser of the QARL code base (AryamanReddi99/quantal-adversarial-rl,
     ``mushroom_rl_extensions/utils/optimizers.py``), on which the UACER experiments were built,
     computes: it draws a normal of standard deviation ``sqrt(1 / (lr_t * (eps + sqrt(V))))``, scales it
-    by ``sqrt(2) * sigma_t`` and subtracts ``lr_t`` times it. That code also decays the learning rate as ``(1 - 1e-5) ** t``; the
-    paper does not list it, so ``lr_decay`` defaults to 0 and ``lr_decay=1e-5`` reproduces the code.
+    by ``sqrt(2) * sigma_t`` and subtracts ``lr_t`` times it. The defaults are the paper's table; that
+    code also decays the learning rate (``lr_decay=1e-5``) and its noise with ``1.5 t`` from a slightly
+    lower start (``sb3_uacer.adversarial.mixedne_ld.REFERENCE_SGLD_KWARGS`` has its settings and why).
 
     Note that entries whose gradient is exactly zero have ``G = 1 / eps`` and so receive the largest
     noise, ``sqrt(2 * lr_t / eps) * sigma_t``; this is the algorithm, not a bug.
@@ -58,7 +59,7 @@ class PreconditionedSGLD(Optimizer):
     :param noise_decay: per-step decay of the thermal noise (paper 5e-5), in [0, 1)
     :param lr_decay: per-step decay of the learning rate (QARL code 1e-5, paper none), in [0, 1)
     :param noise_time_scale: the noise decays with ``noise_time_scale * t``: 1 (the paper's
-        ``(1 - 5e-5)^t``) or 0.5 (the QARL code's ``sac_ld.py``, ``(1 - 5e-5)^(t / 2)``), >= 0
+        ``(1 - 5e-5)^t``) or 1.5 (the QARL code, which decays it twice), >= 0
     :param centered: use the centred second moment
     :param maximize: ascend the objective instead of descending it
     :param generator: source of the Gaussian noise; ``None`` uses torch's global RNG

@@ -3,6 +3,7 @@
 import copy
 import math
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,7 +13,7 @@ from torch.distributions import Normal
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import MixedNEActor, MixedNELD, PreconditionedSGLD
-from sb3_uacer.adversarial.mixedne_ld import SGLD_KWARGS
+from sb3_uacer.adversarial.mixedne_ld import REFERENCE_SGLD_KWARGS
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.envs import ProtagonistView, make_shared_env
 
@@ -37,16 +38,31 @@ def agent(algo: type = UACERSAC, seed: int = 0) -> SAC:
 
 
 def test_the_executed_action_mixes_the_two_actors_only_while_the_adversary_is_on() -> None:
+    """In the env's units (Pendulum's torque, [-2, 2]): (1 - delta) a_theta + delta F tanh(u), as the reference."""
     actor = agent().actor
+    actor.adversary_bound = 0.5
     obs = th.randn(6, 3)
     protagonist = actor.mu(actor.latent_pi(obs)).tanh()
     adversary = actor.adversary.mu(actor.adversary.latent_pi(obs)).tanh()
     assert not th.allclose(protagonist, adversary)
     th.testing.assert_close(actor(obs, deterministic=True), protagonist)
     actor.adversary_active = True
-    th.testing.assert_close(actor(obs, deterministic=True), 0.9 * protagonist + 0.1 * adversary)
+    torque = 2.0 * actor(obs, deterministic=True)  # SB3 unscales [-1, 1] to the env's box
+    th.testing.assert_close(torque, 0.9 * (2.0 * protagonist) + 0.1 * 0.5 * adversary)
     actions, log_prob = actor.action_log_prob(obs)
     assert actions.shape == (6, 1) and log_prob.shape == (6,)
+
+
+def test_the_mix_is_in_the_env_units_of_an_asymmetric_box() -> None:
+    """Box [0, 4] (centre 2, half-range 2): env action (1 - delta)(2 + 2 a) + delta F u."""
+    env = gym.wrappers.RescaleAction(gym.make("Pendulum-v1"), np.float32(0.0), np.float32(4.0))
+    actor = UACERSAC("MlpPolicy", env, seed=0, policy_kwargs=dict(POLICY)).actor
+    actor.adversary_active, actor.adversary_bound = True, 0.5
+    obs = th.randn(6, 3)
+    protagonist = actor.mu(actor.latent_pi(obs)).tanh()
+    adversary = actor.adversary.mu(actor.adversary.latent_pi(obs)).tanh()
+    executed = 2.0 + 2.0 * actor(obs, deterministic=True)
+    th.testing.assert_close(executed, 0.9 * (2.0 + 2.0 * protagonist) + 0.1 * 0.5 * adversary)
 
 
 def q_toy(obs: th.Tensor, action: th.Tensor) -> th.Tensor:
@@ -89,9 +105,9 @@ def test_the_two_actor_losses_and_gradients_equal_hand_computations_on_a_fixed_b
     th.manual_seed(3)
     a_theta, log_pi_theta = sample(actor, obs)
     a_omega, _ = sample(actor.adversary, obs)
-    th.testing.assert_close(action, 0.9 * a_theta + 0.1 * 0.5 * a_omega)
+    th.testing.assert_close(action, 0.9 * a_theta + 0.025 * a_omega)
     th.testing.assert_close(log_prob, log_pi_theta)
-    (0.2 * log_pi_theta - q_toy(obs, 0.9 * a_theta + 0.05 * a_omega.detach())).mean().backward()
+    (0.2 * log_pi_theta - q_toy(obs, 0.9 * a_theta + 0.025 * a_omega.detach())).mean().backward()
     for mine, hand in zip(got, grads(actor), strict=True):
         assert (mine is None) == (hand is None)
         if hand is not None:
@@ -107,7 +123,7 @@ def test_the_two_actor_losses_and_gradients_equal_hand_computations_on_a_fixed_b
     th.manual_seed(4)
     a_theta, _ = sample(actor, obs)  # a fresh sample of both actors
     a_omega, log_pi_omega = sample(actor.adversary, obs)
-    hand_loss = (0.005 * log_pi_omega + q_toy(obs, 0.9 * a_theta.detach() + 0.05 * a_omega)).mean()
+    hand_loss = (0.005 * log_pi_omega + q_toy(obs, 0.9 * a_theta.detach() + 0.025 * a_omega)).mean()
     hand_loss.backward()
     th.testing.assert_close(loss, hand_loss)
     for mine, hand in zip(got, grads(actor), strict=True):
@@ -127,7 +143,7 @@ def test_one_actor_step_updates_the_protagonist_then_the_adversary_on_fresh_samp
     algo: type,
 ) -> None:
     policy = ActorChoicePolicy if algo is SAC else "MlpPolicy"
-    kwargs = dict(POLICY, actor_optimizer_kwargs=dict(SGLD_KWARGS, noise=0.0))
+    kwargs = dict(POLICY, actor_optimizer_kwargs=dict(REFERENCE_SGLD_KWARGS, noise=0.0))
     model = algo(
         policy, ProtagonistView(task), seed=0, learning_starts=20, batch_size=16, policy_kwargs=kwargs
     )
@@ -152,7 +168,7 @@ def test_one_actor_step_updates_the_protagonist_then_the_adversary_on_fresh_samp
     th.manual_seed(5)
     a_theta, log_pi_theta = sample(hand, obs)
     a_omega, _ = sample(hand.adversary, obs)
-    (0.2 * log_pi_theta - actor.q_function(obs, 0.9 * a_theta + 0.05 * a_omega.detach())).mean().backward()
+    (0.2 * log_pi_theta - actor.q_function(obs, 0.9 * a_theta + 0.025 * a_omega.detach())).mean().backward()
     with th.no_grad():
         for p, q in zip(protagonist_parameters(hand), protagonist_parameters(actor), strict=True):
             p.copy_(rmsprop_first_step(p, p.grad, lr))
@@ -161,7 +177,7 @@ def test_one_actor_step_updates_the_protagonist_then_the_adversary_on_fresh_samp
     th.manual_seed(6)
     a_theta, _ = sample(hand, obs)  # after the protagonist's update
     a_omega, log_pi_omega = sample(hand.adversary, obs)
-    (0.005 * log_pi_omega + actor.q_function(obs, 0.9 * a_theta.detach() + 0.05 * a_omega)).mean().backward()
+    (0.005 * log_pi_omega + actor.q_function(obs, 0.9 * a_theta.detach() + 0.025 * a_omega)).mean().backward()
     with th.no_grad():
         for p, q in zip(hand.adversary.parameters(), actor.adversary.parameters(), strict=True):
             th.testing.assert_close(q, rmsprop_first_step(p, p.grad, lr))
@@ -177,7 +193,10 @@ def test_both_actors_learn_with_sgld_and_evaluation_sees_the_protagonist_alone(a
     model = agent(algo)
     assert isinstance(model.actor.optimizer.inner, PreconditionedSGLD)
     assert isinstance(model.critic.optimizer, th.optim.Adam)
-    assert model.actor.optimizer.defaults["noise"] == 1e-3 and model.actor.optimizer.defaults["beta"] == 0.999
+    assert model.actor.optimizer.defaults == {
+        **model.actor.optimizer.defaults,
+        **REFERENCE_SGLD_KWARGS,
+    }  # the reference code's settings (the method's policy_kwargs)
     before = [p.clone() for p in model.actor.adversary.parameters()]
     trainer = AdversarialTrainer(
         model, None, method="mixedne-ld", n_iterations=2, episodes_per_agent=2, seed=0, log_folder=tmp_path

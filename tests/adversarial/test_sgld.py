@@ -4,9 +4,11 @@ import copy
 import io
 import math
 
+import numpy as np
 import pytest
 import torch
 
+from sb3_uacer.adversarial.mixedne_ld import REFERENCE_SGLD_KWARGS
 from sb3_uacer.adversarial.sgld import PreconditionedSGLD
 
 torch.set_num_threads(1)
@@ -59,9 +61,9 @@ def test_two_steps_match_formula_with_same_noise_draws() -> None:
     assert opt.state[theta]["step"] == 2
 
 
-@pytest.mark.parametrize("time_scale", [1.0, 0.5])
+@pytest.mark.parametrize("time_scale", [1.0, 1.5])
 def test_noise_and_lr_decay_geometrically(time_scale: float) -> None:
-    """``noise_time_scale=0.5`` is the QARL code's (1 - decay)^(t / 2); 1 the paper's (1 - decay)^t."""
+    """``noise_time_scale=1`` is the paper's (1 - decay)^t, 1.5 the QARL code's (see the next test)."""
     # beta = 0 and a constant gradient make G = 1 / (eps + |g|) constant, so each increment is
     # -lr_t * G * g + sqrt(2 lr_t) * sigma_t * sqrt(G) * xi_t with known G, and sigma_t can be read back.
     lr, eps, noise, noise_decay, lr_decay = 0.04, 0.5, 1.0, 0.5, 0.25
@@ -83,6 +85,22 @@ def test_noise_and_lr_decay_geometrically(time_scale: float) -> None:
         torch.testing.assert_close(
             sigma_hat, torch.full_like(sigma_hat, noise * 0.5 ** (time_scale * t)), rtol=1e-8, atol=0
         )
+
+
+def test_the_reference_settings_reproduce_the_qarl_codes_twice_decayed_noise() -> None:
+    """The QARL code's noise at its actors' step t, computed its way, is REFERENCE_SGLD_KWARGS' schedule.
+
+    Its optimiser multiplies the base noise by (1 - 5e-5)^t (t: the optimiser's own steps), and
+    ``sac_ld.py`` sets that base to 1e-3 (1 - 5e-5)^(j / 2) before gradient step j (j counts every
+    step, the ~667 critic-only ones between 3000 and 5000 transitions, one per 3 env steps, included).
+    """
+    first_actor_step = (5000 - 3000) // 3
+    t = np.arange(0, 200 * 5 * 500 // 3, 97, dtype=np.float64)  # a paper run's actor steps
+    reference = 1e-3 * (1 - 5e-5) ** ((first_actor_step + t) / 2) * (1 - 5e-5) ** t
+    kwargs = REFERENCE_SGLD_KWARGS
+    ours = kwargs["noise"] * (1 - kwargs["noise_decay"]) ** (kwargs["noise_time_scale"] * t)
+    np.testing.assert_allclose(ours, reference, rtol=1e-4)
+    assert kwargs["lr_decay"] == 1e-5  # its learning rate: lr (1 - 1e-5)^t
 
 
 @pytest.mark.parametrize("centered", [False, True])

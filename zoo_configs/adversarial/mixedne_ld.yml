@@ -4,24 +4,29 @@
 #
 # SAC MixedNE-LD (Kamalaruban et al. 2020): one agent with a protagonist and an adversary actor sharing
 # the critics; executed action (1 - delta) a_protagonist + delta a_adversary, delta 0.1 (0 at evaluation);
-# both actors trained with preconditioned SGLD (RMSProp 0.999, eps 1e-8, thermal noise
-# 1e-3 (1 - 5e-5)^t; the method adds the actor class and optimiser to the agent's policy), critics with Adam.
-# The adversary actor follows the reference code the paper was built on (AryamanReddi99/
-# quantal-adversarial-rl, sac_ld.py): its actions bounded by the task's adversary force limit, its own
-# learned entropy temperature (initial 0.005, own Adam), loss alpha_adv log pi_adv + Q, updated after the
-# protagonist on fresh action samples. The paper's noise decay (1 - 5e-5)^t is kept; the reference's
-# (1 - 5e-5)^(t / 2) is protagonist.policy_kwargs.actor_optimizer_kwargs.noise_time_scale: 0.5.
+# both actors trained with preconditioned SGLD (RMSProp 0.999, eps 1e-8; the method adds the actor class
+# and optimiser to the agent's policy), critics with Adam. Everything follows the reference code the
+# paper was built on (AryamanReddi99/quantal-adversarial-rl: sac_ld.py, setup_sgld_sac_agent.py), where
+# it differs from the paper's table:
+# - SGLD as that code runs it (sb3_uacer.adversarial.mixedne_ld.REFERENCE_SGLD_KWARGS): actor lr 3e-4
+#   decaying as (1 - 1e-5)^t, thermal noise 1e-3 (1 - 5e-5)^(1.5 t + 333) at the actors' step t (the
+#   paper writes 1e-3 (1 - 5e-5)^t and actor lr 1e-4). The paper's values:
+#   learning_rate: 1e-4 and policy_kwargs.actor_optimizer_kwargs: {beta: 0.999, eps: 1.0e-8,
+#   noise: 1.0e-3, noise_decay: 5.0e-5} (sb3_uacer.adversarial.mixedne_ld.PAPER_SGLD_KWARGS);
+# - the adversary actor: actions bounded by the task's adversary force limit and mixed in the env's
+#   units, its own learned entropy temperature (initial 0.005, own Adam), loss alpha_adv log pi_adv + Q,
+#   updated after the protagonist on fresh action samples.
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
 # (QARL's shared settings) and QARL's code (docs/reference.rst section 2): 200 iterations x 5 episodes per
-# agent, 3 x 256, actor lr 1e-4, critic and temperature lr 3e-4, initial temperature 5e-3, batch
+# agent, 3 x 256, actor (SGLD) lr 3e-4, critic and temperature lr 3e-4, initial temperature 5e-3, batch
 # 256, tau 5e-3, buffer 1e6, gamma 0.99, updates from 3000 transitions, actor updates from 5000,
 # one gradient step per 3 env steps, acting with the policy from the first step.
 # Agent: SAC = UACERSAC with K = 2, the min target and no diversity; no force adversary.
 # Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
 
 agent: &agent
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-4  # the SGLD actors' (reference); the paper's table: 1e-4
   qf_learning_rate: !!float 3e-4
   ent_coef_learning_rate: !!float 3e-4
   ent_coef: auto_0.005
