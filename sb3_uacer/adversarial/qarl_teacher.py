@@ -10,13 +10,13 @@ return under the new distribution staying above a per-task lower bound.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.special import digamma, gammaln, logsumexp, polygamma
+from scipy.optimize import Bounds, NonlinearConstraint, minimize
+from scipy.special import digamma, gammaln, polygamma
 
 # Paper Table II, "performance lower bound" (the QARL code's comments give other numbers for hopper and
 # cheetah; the paper is the spec here).
@@ -26,6 +26,19 @@ PERFORMANCE_LOWER_BOUNDS: dict[str, float] = {
     "hopper": 5.0,
     "cheetah": 40.0,
 }
+
+# The reference code's trust-constr settings: its termination tolerances on the Lagrangian's gradient and
+# on the step, the lower bound on k it imposes while the curriculum is still far from k* (its
+# ``conc_lower_bound``), and how far that is (its ``target_kl_threshold``, on KL(Gamma(k_old) || Gamma(k*))).
+TRUST_CONSTR_GTOL = 1e-4
+TRUST_CONSTR_XTOL = 1e-6
+MIN_CONCENTRATION = 1e-8
+TARGET_KL_THRESHOLD = 0.01
+
+# trust-constr's quasi-Newton Hessian warns when a step left the gradient unchanged (seen only with a
+# tiny max_kl, ~1e-9) and then skips that Hessian update, which says nothing about the answer. Ignored,
+# by message, inside the update only.
+_HARMLESS_TRUST_CONSTR_WARNINGS = (r"delta_grad == 0\.0",)
 
 UpdateStatus = Literal["updated", "below_bound", "optimizer_failed"]
 
@@ -47,10 +60,11 @@ def _gamma_kl_grad(a: float, b: float) -> float:
 class TeacherUpdate:
     """What one curriculum update attempt did, for the trainer to log.
 
-    :param status: "updated" (the optimiser's point, or the feasible point bisection pulled it back to,
-        was accepted; k may equal k_old, e.g. at the target),
-        "below_bound" (plain mean return under the bound, k kept), "optimizer_failed" (the optimiser's
-        point was not finite or was further from k* than k_old, k kept)
+    :param status: "updated" (the optimiser's answer was accepted: it reported success, or it did not
+        but its answer meets both constraints and is closer to k* than k_old; k may equal k_old, e.g. at
+        the target), "below_bound" (plain mean return under the bound, k kept), "optimizer_failed"
+        (k kept: the optimiser raised, its answer was not a finite k > 0, or it reported no success
+        and its answer broke a constraint or the bounds or was not closer to k* than k_old)
     :param old_concentration: k before the attempt
     :param new_concentration: k after the attempt
     :param mean_return: plain mean of the recorded returns
@@ -73,20 +87,25 @@ class QARLTemperatureTeacher:
 
     Use: ``sample(n, rng)`` the temperatures of the next episodes, ``record(alpha, G)`` each finished
     episode's temperature and the protagonist's discounted return. Every ``update_every`` records the
-    teacher tries to update k, solving (with scipy's SLSQP)::
+    teacher tries to update k, solving::
 
         min_k KL(Gamma(k) || Gamma(k*))
         s.t.  KL(Gamma(k) || Gamma(k_old)) <= max_kl
               mean_n [p_k(alpha_n) / p_k_old(alpha_n)] * G_n >= performance_lower_bound
 
     but only when the plain mean of the G_n already meets the bound (which makes k_old feasible);
-    otherwise k stays. Since d/dk KL(Gamma(k) || Gamma(k_old)) = (k - k_old) psi'(k), the KL constraint
-    is exactly an interval around k_old; it is found by bisection (so both ends are inside it) and given
-    to the optimiser as bounds. The optimiser's answer must then pass both constraints exactly; if it
-    misses the return bound by the optimiser's tolerance, it is pulled back towards k_old by bisection
-    to the last point that passes (k_old itself always does). An answer that is not finite, or is
-    further from k* than k_old, is dropped and k stays. The importance ratio is computed in log space
-    (the -rate * alpha terms cancel for equal rates) and the weighted mean with a signed log-sum-exp.
+    otherwise k stays. It solves this as the QARL reference code does, so as to reproduce its
+    curriculum: with scipy's trust-constr from k_old, at the reference's tolerances (gtol 1e-4,
+    xtol 1e-6), both constraints kept feasible throughout, and the bounds k >= 1e-8 given only while
+    KL(Gamma(k_old) || Gamma(k*)) > 0.01 (none near the target). trust-constr's interior-point iterates
+    stop slightly inside the trust region rather than on its boundary (from k = 50 with a return bound
+    that does not bind: 43.314, not the exact 43.294), and that is the reference's curriculum; the exact
+    boundary solution reaches k* one update earlier. An answer the optimiser reports as a success is
+    taken as it is; one it does not is taken only if it meets both constraints (and the bounds, if
+    given) and is closer to k* than k_old. Otherwise, or if the optimiser raises, or if its answer is
+    not a finite k > 0 (a Gamma needs one), k stays. The importance ratio is computed in log space (the
+    -rate * alpha terms cancel for equal rates) and the weighted mean with the largest log ratio
+    factored out, as in log-sum-exp.
 
     Records are cleared after every attempt, whatever its outcome, as QARL's buffer (reset on read)
     does. This is also what keeps the estimate valid: the records were sampled under k_old, and after k
@@ -187,49 +206,70 @@ class QARLTemperatureTeacher:
 
         log_ratio_base = np.log(self.rate) + np.log(alphas)
 
-        def weighted_return(k: float) -> float:
-            # log p_k(a) - log p_k_old(a) = (k - k_old)(ln rate + ln a) - ln Gamma(k) + ln Gamma(k_old)
+        def importance_mean(k: float, values: np.ndarray) -> float:
+            # mean_n [p_k(a_n) / p_k_old(a_n)] v_n from the log ratios
+            # l_n = (k - k_old)(ln rate + ln a_n) - ln Gamma(k) + ln Gamma(k_old), with the largest l_n
+            # factored out as in log-sum-exp, so that no single ratio overflows. At k = k_old every l_n
+            # is 0 and this is exactly the plain mean, so k_old is exactly as feasible as the gate found.
             log_ratio = (k - k_old) * log_ratio_base - gammaln(k) + gammaln(k_old)
-            log_abs, sign = logsumexp(log_ratio, b=returns, return_sign=True)
-            return float(sign * np.exp(log_abs - np.log(len(returns))))
+            shift = log_ratio.max()
+            return float(np.exp(shift) * np.mean(np.exp(log_ratio - shift) * values))
+
+        def weighted_return(k: float) -> float:
+            return importance_mean(k, returns)
 
         def weighted_return_grad(k: float) -> float:
-            log_ratio = (k - k_old) * log_ratio_base - gammaln(k) + gammaln(k_old)
-            score = log_ratio_base - digamma(k)
-            log_abs, sign = logsumexp(log_ratio, b=returns * score, return_sign=True)
-            return float(sign * np.exp(log_abs - np.log(len(returns))))
+            # d/dk ln p_k(a) = ln rate + ln a - psi(k)
+            return importance_mean(k, returns * (log_ratio_base - digamma(k)))
 
-        def within_kl(k: float) -> bool:
-            return gamma_kl(k, k_old) <= self.max_kl
-
-        def feasible(k: float) -> bool:
-            return within_kl(k) and weighted_return(k) >= self.performance_lower_bound
-
-        k_low = _bisect_feasible(within_kl, k_old, _first_outside(within_kl, k_old, 0.5))
-        k_high = _bisect_feasible(within_kl, k_old, _first_outside(within_kl, k_old, 2.0))
         k_star = self.target_concentration
-        result = minimize(
-            lambda x: gamma_kl(x[0], k_star),
-            x0=np.array([k_old]),
-            jac=lambda x: np.array([_gamma_kl_grad(x[0], k_star)]),
-            method="SLSQP",
-            bounds=[(k_low, k_high)],
-            constraints=[
-                {
-                    "type": "ineq",
-                    "fun": lambda x: np.array([weighted_return(x[0]) - self.performance_lower_bound]),
-                    "jac": lambda x: np.array([[weighted_return_grad(x[0])]]),
-                }
-            ],
+        bound = self.performance_lower_bound
+        trust_region = NonlinearConstraint(
+            lambda x: gamma_kl(x[0], k_old),
+            -np.inf,
+            self.max_kl,
+            jac=lambda x: np.array([[_gamma_kl_grad(x[0], k_old)]]),
+            keep_feasible=True,
         )
+        performance = NonlinearConstraint(
+            lambda x: weighted_return(x[0]),
+            bound,
+            np.inf,
+            jac=lambda x: np.array([[weighted_return_grad(x[0])]]),
+            keep_feasible=True,
+        )
+        use_bounds = gamma_kl(k_old, k_star) > TARGET_KL_THRESHOLD
+        bounds = Bounds(MIN_CONCENTRATION, np.inf, keep_feasible=True) if use_bounds else None
+        # As in the reference, a start below the bounds (only an initial k < 1e-8 can be) is clipped to them.
+        x0 = np.array([max(k_old, MIN_CONCENTRATION) if use_bounds else k_old])
+        try:
+            with warnings.catch_warnings():
+                for message in _HARMLESS_TRUST_CONSTR_WARNINGS:
+                    warnings.filterwarnings("ignore", message=message, category=UserWarning)
+                result = minimize(
+                    lambda x: (gamma_kl(x[0], k_star), np.array([_gamma_kl_grad(x[0], k_star)])),
+                    x0=x0,
+                    jac=True,
+                    method="trust-constr",
+                    bounds=bounds,
+                    constraints=[trust_region, performance],
+                    options={"gtol": TRUST_CONSTR_GTOL, "xtol": TRUST_CONSTR_XTOL},
+                )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return self._outcome("optimizer_failed", k_old, mean_return, mean_return)
 
-        k_new = float(result.x[0])
-        if not np.isfinite(k_new):
+        k_new = float(np.ravel(result.x)[0])
+        if not (np.isfinite(k_new) and k_new > 0.0):
             return self._outcome("optimizer_failed", k_old, mean_return, mean_return)
-        if not feasible(k_new):
-            k_new = _bisect_feasible(feasible, k_old, k_new)
-        if not feasible(k_new) or gamma_kl(k_new, k_star) > gamma_kl(k_old, k_star):
-            return self._outcome("optimizer_failed", k_old, mean_return, mean_return)
+        if not result.get("success", False):
+            acceptable = (
+                (not use_bounds or k_new >= MIN_CONCENTRATION)
+                and gamma_kl(k_new, k_old) <= self.max_kl
+                and weighted_return(k_new) >= bound
+                and gamma_kl(k_new, k_star) < gamma_kl(k_old, k_star)
+            )
+            if not acceptable:
+                return self._outcome("optimizer_failed", k_old, mean_return, mean_return)
         self._concentration = k_new
         self.num_updates += 1
         return self._outcome("updated", k_old, mean_return, weighted_return(k_new))
@@ -272,32 +312,6 @@ class QARLTemperatureTeacher:
         self.num_records = int(state["num_records"])
         self.num_update_attempts = int(state["num_update_attempts"])
         self.num_updates = int(state["num_updates"])
-
-
-def _first_outside(inside: Callable[[float], bool], k: float, factor: float) -> float:
-    """Scale ``k`` by ``factor`` until ``inside`` fails (the KL trust region is bounded both ways).
-
-    Stopping at 0 or infinity too keeps a numerical breakdown of ``inside`` from looping forever.
-    """
-    while inside(k) and 0.0 < k < np.inf:
-        k *= factor
-    return k
-
-
-def _bisect_feasible(feasible: Callable[[float], bool], inside: float, outside: float) -> float:
-    """The last feasible point of a bisection from ``inside`` (feasible) towards ``outside`` (not).
-
-    Unlike a root-finder's answer, which may land a rounding error on the wrong side, the point
-    returned has been checked to be feasible (or is ``inside`` itself).
-    """
-    while True:
-        middle = 0.5 * (inside + outside)
-        if middle in (inside, outside) or not np.isfinite(middle):
-            return inside
-        if feasible(middle):
-            inside = middle
-        else:
-            outside = middle
 
 
 def _check_positive(name: str, value: float) -> None:

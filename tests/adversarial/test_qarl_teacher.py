@@ -4,6 +4,7 @@ import itertools
 import json
 import math
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -88,25 +89,32 @@ def test_mean_exactly_at_bound_attempts_the_update() -> None:
     assert outcome.status != "below_bound"
 
 
-def test_high_returns_step_to_the_kl_boundary_then_reach_the_target() -> None:
-    # With returns far above the bound only the KL constraint binds: k moves from 50 to the root of
-    # KL(Gamma(k) || Gamma(50)) = 0.5 below 50.
-    expected = optimize.brentq(lambda k: gamma_kl(k, 50.0) - 0.5, 1.0, 50.0, xtol=1e-12)
-    assert expected == pytest.approx(43.29355, abs=1e-5)
+def test_high_returns_step_just_inside_the_trust_region_then_reach_the_target() -> None:
+    # With returns far above the bound only the KL constraint binds. trust-constr's interior-point
+    # iterates stop just inside the trust region, at 43.314 (as the QARL reference code's optimiser
+    # does), not on its boundary, the root of KL(Gamma(k) || Gamma(50)) = 0.5 below 50.
+    boundary = optimize.brentq(lambda k: gamma_kl(k, 50.0) - 0.5, 1.0, 50.0, xtol=1e-12)
+    assert boundary == pytest.approx(43.29355, abs=1e-5)
     teacher = QARLTemperatureTeacher(10.0)
     rng = np.random.default_rng(0)
     outcome = _feed(teacher, teacher.sample(30, rng), np.full(30, 1e4))
     assert outcome.status == "updated"
-    assert teacher.concentration == pytest.approx(expected, rel=1e-7)
-    assert outcome.kl_step <= 0.5
+    assert teacher.concentration == pytest.approx(43.3138, abs=2e-3)
+    assert teacher.concentration > boundary + 0.01
+    assert 0.49 < outcome.kl_step < 0.5
 
-    ks = [teacher.concentration]
+    # The reference's curriculum reaches k* = 1 on the 14th update (the exact boundary solution on the
+    # 13th), and stays there.
+    ks = [50.0, teacher.concentration]
     for _ in range(20):
         outcome = _feed(teacher, teacher.sample(30, rng), np.full(30, 1e4))
+        assert outcome.status == "updated"
         assert outcome.kl_step <= 0.5
         ks.append(teacher.concentration)
     assert all(later <= earlier for earlier, later in itertools.pairwise(ks))
-    assert teacher.concentration == pytest.approx(1.0, abs=1e-3)
+    reached = [i for i, k in enumerate(ks) if abs(k - 1.0) < 1e-3]
+    assert reached == list(range(14, len(ks)))
+    assert ks[13] == pytest.approx(1.0754, abs=2e-3)
     assert teacher.kl_to_target() < 1e-6
 
 
@@ -120,12 +128,15 @@ def test_return_constraint_binds_inside_the_trust_region() -> None:
     assert np.all(np.diff(hand) > 0)  # the premise: one crossing, at k = 46
     bound = _hand_weighted_return(46.0, 50.0, alphas, returns)
 
+    # trust-constr stops just inside the feasible set, at 46.021, where the weighted return is 0.03%
+    # above the bound.
     teacher = QARLTemperatureTeacher(bound)
     outcome = _feed(teacher, alphas, returns)
     assert outcome.status == "updated"
-    assert teacher.concentration == pytest.approx(46.0, rel=1e-6)
-    assert _hand_weighted_return(teacher.concentration, 50.0, alphas, returns) >= bound
-    assert outcome.weighted_return == pytest.approx(bound, rel=1e-9)
+    assert teacher.concentration == pytest.approx(46.021, abs=2e-3)
+    assert teacher.concentration > 46.0
+    assert _hand_weighted_return(teacher.concentration, 50.0, alphas, returns) > bound
+    assert outcome.weighted_return == pytest.approx(bound, rel=1e-3)
 
 
 def test_update_never_violates_its_constraints() -> None:
@@ -155,41 +166,204 @@ def test_update_never_violates_its_constraints() -> None:
     assert statuses["updated"] > 100 and statuses["below_bound"] > 30 and moved > 100
 
 
-def _with_optimizer_answer(monkeypatch: pytest.MonkeyPatch, k: float) -> None:
-    """Make scipy's minimize answer ``k`` whatever it is asked, to exercise the teacher's checks."""
-    monkeypatch.setattr(
-        qarl_teacher, "minimize", lambda *args, **kwargs: optimize.OptimizeResult(x=np.array([k]))
-    )
+def _with_optimizer_result(
+    monkeypatch: pytest.MonkeyPatch,
+    k: float | None = None,
+    success: bool = False,
+    raises: Exception | None = None,
+) -> list[dict]:
+    """Make scipy's minimize answer ``k`` (or raise ``raises``) whatever it is asked; returns its calls."""
+    calls: list[dict] = []
+
+    def fake_minimize(*args: object, **kwargs: object) -> optimize.OptimizeResult:
+        calls.append(kwargs)
+        if raises is not None:
+            raise raises
+        return optimize.OptimizeResult(x=np.array([k]), success=success, message="fake")
+
+    monkeypatch.setattr(qarl_teacher, "minimize", fake_minimize)
+    return calls
 
 
-@pytest.mark.parametrize("bad_answer", [float("nan"), 57.0, 45.0])
-def test_optimizer_answer_that_breaks_the_problem_is_dropped(
-    monkeypatch: pytest.MonkeyPatch, bad_answer: float
-) -> None:
-    # 57 is inside the trust region but further from k* = 1 than 50; 45 breaks the return bound.
+def _return_bound_case() -> tuple[np.ndarray, np.ndarray, float]:
+    """Records whose weighted return rises with k, and a bound that it meets at k = 49 (from k_old = 50)."""
     alphas = np.random.default_rng(5).gamma(50.0, 1 / RATE, size=30)
     returns = 1000.0 * alphas
     bound = _hand_weighted_return(49.0, 50.0, alphas, returns)
     assert _hand_weighted_return(45.0, 50.0, alphas, returns) < bound
-    _with_optimizer_answer(monkeypatch, bad_answer)
+    assert _hand_weighted_return(49.5, 50.0, alphas, returns) > bound
+    assert gamma_kl(30.0, 50.0) > 0.5  # outside the trust region
+    assert gamma_kl(57.0, 1.0) > gamma_kl(50.0, 1.0)  # further from k* = 1
+    return alphas, returns, bound
+
+
+@pytest.mark.parametrize("answer", [45.0, 49.5, 30.0, 57.0])
+def test_a_successful_optimizer_answer_is_taken_as_it_is(
+    monkeypatch: pytest.MonkeyPatch, answer: float
+) -> None:
+    # As in the reference code, success is trusted: not even the constraints are re-checked.
+    alphas, returns, bound = _return_bound_case()
+    _with_optimizer_result(monkeypatch, answer, success=True)
     teacher = QARLTemperatureTeacher(bound)
     outcome = _feed(teacher, alphas, returns)
-    if bad_answer == 45.0:  # pulled back to the last feasible point, where the return meets the bound
-        assert outcome.status == "updated"
-        assert teacher.concentration == pytest.approx(49.0, rel=1e-9)
-        assert _hand_weighted_return(teacher.concentration, 50.0, alphas, returns) >= bound
-    else:
-        assert outcome.status == "optimizer_failed"
-        assert teacher.concentration == 50.0
+    assert outcome.status == "updated"
+    assert teacher.concentration == answer
+    assert teacher.num_updates == 1
 
 
-def test_optimizer_answer_outside_the_trust_region_is_pulled_back(monkeypatch: pytest.MonkeyPatch) -> None:
-    _with_optimizer_answer(monkeypatch, 1.0)
+def test_an_unsuccessful_answer_that_is_feasible_and_closer_to_the_target_is_taken(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    alphas, returns, bound = _return_bound_case()
+    _with_optimizer_result(monkeypatch, 49.5, success=False)
+    teacher = QARLTemperatureTeacher(bound)
+    outcome = _feed(teacher, alphas, returns)
+    assert outcome.status == "updated"
+    assert teacher.concentration == 49.5
+    assert outcome.weighted_return == pytest.approx(
+        _hand_weighted_return(49.5, 50.0, alphas, returns), rel=1e-9
+    )
+
+
+# 45 breaks the return bound, 30 the trust region; 57 is further from k* = 1 than k_old = 50, and 50
+# itself is no closer.
+@pytest.mark.parametrize("answer", [45.0, 30.0, 57.0, 50.0])
+def test_an_unsuccessful_answer_that_breaks_the_problem_or_does_not_improve_is_dropped(
+    monkeypatch: pytest.MonkeyPatch, answer: float
+) -> None:
+    alphas, returns, bound = _return_bound_case()
+    _with_optimizer_result(monkeypatch, answer, success=False)
+    teacher = QARLTemperatureTeacher(bound)
+    outcome = _feed(teacher, alphas, returns)
+    assert outcome.status == "optimizer_failed"
+    assert teacher.concentration == 50.0
+    assert (outcome.new_concentration, outcome.kl_step, outcome.weighted_return) == (
+        50.0,
+        0.0,
+        returns.mean(),
+    )
+    assert (teacher.num_update_attempts, teacher.num_updates) == (1, 0)
+
+
+@pytest.mark.parametrize(("answer", "status"), [(5e-9, "optimizer_failed"), (2e-8, "updated")])
+def test_an_unsuccessful_answer_below_the_bounds_is_dropped(
+    monkeypatch: pytest.MonkeyPatch, answer: float, status: str
+) -> None:
+    # A contrived problem (k* = 1e-9, a huge trust region) in which only the bounds k >= 1e-8 tell
+    # 5e-9 from 2e-8: both meet the constraints and are closer to k* than k_old = 1e-7.
+    k_old, k_star, max_kl = 1e-7, 1e-9, 1e12
+    assert gamma_kl(k_old, k_star) > 0.01  # so the bounds are given
+    for k in (5e-9, 2e-8):
+        assert gamma_kl(k, k_old) <= max_kl
+        assert gamma_kl(k, k_star) < gamma_kl(k_old, k_star)
+    _with_optimizer_result(monkeypatch, answer, success=False)
+    teacher = QARLTemperatureTeacher(
+        0.0, initial_concentration=k_old, target_concentration=k_star, max_kl=max_kl
+    )
+    outcome = _feed(teacher, np.full(30, 1e-4), np.full(30, 1.0))  # any k meets the return bound 0
+    assert outcome.status == status
+    assert teacher.concentration == (answer if status == "updated" else k_old)
+
+
+@pytest.mark.parametrize("answer", [float("nan"), float("inf"), 0.0, -3.0])
+@pytest.mark.parametrize("success", [True, False])
+def test_an_answer_that_is_no_concentration_is_dropped(
+    monkeypatch: pytest.MonkeyPatch, answer: float, success: bool
+) -> None:
+    _with_optimizer_result(monkeypatch, answer, success=success)
     teacher = QARLTemperatureTeacher(10.0)
     outcome = _feed(teacher, teacher.sample(30, np.random.default_rng(0)), np.full(30, 1e4))
-    assert outcome.status == "updated"
-    assert outcome.kl_step <= 0.5
-    assert teacher.concentration == pytest.approx(43.2935541761861, rel=1e-9)
+    assert outcome.status == "optimizer_failed"
+    assert teacher.concentration == 50.0
+
+
+@pytest.mark.parametrize(
+    "error",
+    [
+        ValueError("x0 is infeasible"),
+        ZeroDivisionError(),
+        FloatingPointError(),
+        np.linalg.LinAlgError("singular"),
+    ],
+)
+def test_an_optimizer_error_keeps_k(monkeypatch: pytest.MonkeyPatch, error: Exception) -> None:
+    _with_optimizer_result(monkeypatch, raises=error)
+    teacher = QARLTemperatureTeacher(10.0)
+    outcome = _feed(teacher, teacher.sample(30, np.random.default_rng(0)), np.full(30, 1e4))
+    assert outcome.status == "optimizer_failed"
+    assert teacher.concentration == 50.0
+    assert (teacher.num_pending, teacher.num_update_attempts, teacher.num_updates) == (0, 1, 0)
+
+
+def test_an_unexpected_error_is_not_swallowed(monkeypatch: pytest.MonkeyPatch) -> None:
+    _with_optimizer_result(monkeypatch, raises=RuntimeError("a bug, not a failed optimisation"))
+    teacher = QARLTemperatureTeacher(10.0)
+    alphas = teacher.sample(30, np.random.default_rng(0))
+    for a in alphas[:-1]:
+        teacher.record(a, 1e4)
+    with pytest.raises(RuntimeError, match="a bug"):
+        teacher.record(alphas[-1], 1e4)
+
+
+def _spy_on_minimize(monkeypatch: pytest.MonkeyPatch) -> list[dict]:
+    """Record the keyword arguments of every call to the real minimize."""
+    calls: list[dict] = []
+    real = qarl_teacher.minimize
+
+    def spy(*args: object, **kwargs: object) -> optimize.OptimizeResult:
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(qarl_teacher, "minimize", spy)
+    return calls
+
+
+def test_the_optimizer_is_called_as_the_reference_calls_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = _spy_on_minimize(monkeypatch)
+    teacher = QARLTemperatureTeacher(10.0)
+    _feed(teacher, teacher.sample(30, np.random.default_rng(0)), np.full(30, 1e4))
+    (kwargs,) = calls
+    assert kwargs["method"] == "trust-constr"
+    assert kwargs["jac"] is True
+    assert kwargs["options"] == {"gtol": 1e-4, "xtol": 1e-6}
+    np.testing.assert_array_equal(kwargs["x0"], [50.0])
+    trust_region, performance = kwargs["constraints"]
+    assert (trust_region.lb, trust_region.ub, trust_region.keep_feasible) == (-np.inf, 0.5, True)
+    assert (performance.lb, performance.ub, performance.keep_feasible) == (10.0, np.inf, True)
+    assert trust_region.fun(np.array([45.0])) == gamma_kl(45.0, 50.0)
+
+
+@pytest.mark.parametrize("k_old", [50.0, 1.2, 0.85, 1.1, 1.05, 0.95, 1.0])
+def test_bounds_are_given_only_while_far_from_the_target(
+    monkeypatch: pytest.MonkeyPatch, k_old: float
+) -> None:
+    calls = _spy_on_minimize(monkeypatch)
+    teacher = QARLTemperatureTeacher(10.0, initial_concentration=k_old)
+    _feed(teacher, teacher.sample(30, np.random.default_rng(0)), np.full(30, 1e4))
+    (kwargs,) = calls
+    far = gamma_kl(k_old, 1.0) > 0.01
+    assert far == (k_old in (50.0, 1.2, 0.85))  # KL(0.85 || 1) = 0.0217, KL(1.1 || 1) = 0.0075
+    if far:
+        bounds = kwargs["bounds"]
+        assert (bounds.lb, bounds.ub, bool(bounds.keep_feasible)) == (1e-8, np.inf, True)
+    else:
+        assert kwargs["bounds"] is None
+
+
+def test_trust_constr_warning_on_a_zero_gradient_change_is_silenced() -> None:
+    # With a tiny trust region trust-constr's quasi-Newton update warns "delta_grad == 0.0" here;
+    # the teacher ignores that warning (inside the update only) and still moves k.
+    teacher = QARLTemperatureTeacher(10.0, initial_concentration=1100.0, max_kl=1e-9)
+    rng = np.random.default_rng(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for _ in range(3):
+            outcome = _feed(teacher, teacher.sample(30, rng), np.full(30, 1e4))
+            assert outcome.status == "updated"
+            assert outcome.new_concentration < outcome.old_concentration
+    assert 1099.999 < teacher.concentration < 1100.0
+    # Not a process-wide filter: none of the installed filters names that message.
+    assert not any(f[1] is not None and "delta_grad" in f[1].pattern for f in warnings.filters)
 
 
 def test_state_round_trip_through_pickle_and_json() -> None:
