@@ -251,6 +251,7 @@ def test_every_config_builds_its_trainer_for_every_task(path: Path) -> None:
         if config["method"] == "mixedne-ld":
             assert isinstance(trainer.protagonist.actor, MixedNEActor)
             assert isinstance(trainer.protagonist.actor.optimizer.inner, PreconditionedSGLD)
+            assert trainer.protagonist.actor.optimizer.defaults["noise_time_scale"] == 1.5
         if config["method"] == "qarl":
             assert trainer.adversary.temperature_from_observation
             assert (
@@ -258,7 +259,9 @@ def test_every_config_builds_its_trainer_for_every_task(path: Path) -> None:
             )
         if task != "Pendulum":
             assert trainer.n_iterations == 200 and trainer.episodes_per_agent == 5
-            assert trainer.protagonist.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-4)
+            # the paper's actor lr; MixedNE-LD's SGLD actors take the reference code's 3e-4
+            actor_lr = 3e-4 if config["method"] == "mixedne-ld" else 1e-4
+            assert trainer.protagonist.actor.optimizer.param_groups[0]["lr"] == pytest.approx(actor_lr)
             assert trainer.protagonist.qf_lr_schedule(1.0) == pytest.approx(3e-4)
             assert (
                 trainer.protagonist.learning_starts == 3000

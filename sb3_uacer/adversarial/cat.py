@@ -12,6 +12,13 @@ the task's adversary force limit (``new_adv_max_force`` there; here the task's `
 It works in the normalised action space [-1, 1]^d in which SB3's SAC squashes its actions and
 stores them (the dm_control tasks' own action space).
 
+The density is, by default (``density="reference"``), the reference's: the Gaussian
+``N(mu_i, sigma_i)`` of the policy's *pre-squash* action (MushroomRL's ``SACPolicy.distribution``)
+evaluated at the *squashed* action ``a_i`` in [-1, 1] (for the dm_control tasks the reference's
+executed action ``tanh(u)``; on other bounds, as Pendulum's [-2, 2], the reference would take the
+unnormalised action, here it is always the normalised one). ``density="squashed"`` uses instead
+the density the policy samples from, the tanh-squashed Gaussian at ``a_i``.
+
 The mechanism is model-agnostic (SB3's ``SAC``, ``UACERSAC``, any SAC-style actor), since SB3
 samples the action before it steps the env: during the protagonist's training phases its env is
 wrapped in ``MASActionEnv``, which executes the perturbed action, and ``StoreExecutedAction``
@@ -40,7 +47,10 @@ if TYPE_CHECKING:
     from sb3_uacer.adversarial.trainer import AdversarialTrainer
 
 _EDGE = 1e-6
-"""Distance from +-1 at which the density is evaluated: atanh (inverting tanh) diverges at +-1."""
+"""Distance from +-1 at which the squashed density is evaluated: atanh (inverting tanh) diverges at +-1."""
+
+DENSITIES = ("reference", "squashed")
+"""The per-component densities the MAS adversary can descend (``MASAdversary``'s ``density``)."""
 
 
 class MASAdversary:
@@ -52,27 +62,39 @@ class MASAdversary:
     onto the L2 ball of radius B. ``grad p`` is the gradient of the per-component densities
     ``p_i(a_i | s)``, each with respect to its own component, as the reference's diagonal Jacobian.
 
-    Deliberate differences from the reference, each because the reference's choice is an accident
-    of its code, not part of MAS:
+    ``p_i`` (``density``):
 
-    - the density is the one the policy samples from, the tanh-squashed Gaussian at the action in
-      [-1, 1]; the reference evaluates the Gaussian of the pre-squash action at the squashed action;
-    - the final action is clipped to the action bounds, which SB3's buffer needs (the reference
-      leaves the clipping to the simulator, which clips the controls itself).
+    - ``"reference"`` (default, as the reference): ``N(a_i; mu_i, sigma_i)``, the Gaussian of the
+      pre-squash action evaluated at the action in [-1, 1]; defined everywhere, so the descent
+      needs no clamping, and ``grad_i p = -N(a_i; mu_i, sigma_i) (a_i - mu_i) / sigma_i^2``;
+    - ``"squashed"``: the density the policy samples from, the tanh-squashed Gaussian
+      ``N(atanh a_i; mu_i, sigma_i) / (1 - a_i^2)`` (evaluated within 1e-6 of +-1, where atanh
+      diverges).
+
+    A deliberate difference from the reference, because the reference's choice is an accident of its
+    code, not part of MAS: the final action is clipped to the action bounds, which SB3's buffer
+    needs (the reference leaves the clipping to the simulator, which clips the controls itself).
 
     :param policy: the protagonist's SB3 policy (its ``actor`` gives the density; its device is used)
     :param learning_rate: gradient-descent step size on the action (reference 3)
     :param max_steps: most descent steps after the first two (reference 25)
     :param tolerance: stop once no component moved by more than this in a step (reference 1e-3)
+    :param density: ``"reference"`` or ``"squashed"``, the per-component density descended (above)
     """
 
     def __init__(
-        self, policy: BasePolicy, learning_rate: float = 3.0, max_steps: int = 25, tolerance: float = 1e-3
+        self,
+        policy: BasePolicy,
+        learning_rate: float = 3.0,
+        max_steps: int = 25,
+        tolerance: float = 1e-3,
+        density: str = "reference",
     ) -> None:
         self.policy = policy
         self.learning_rate = learning_rate
         self.max_steps = max_steps
         self.tolerance = tolerance
+        self.density = _check_density(density)
 
     def perturb(
         self, observation: np.ndarray, action: np.ndarray, radius: float
@@ -103,7 +125,11 @@ class MASAdversary:
         """One descent step on the per-component densities."""
         with th.enable_grad():
             candidate = action.clone().requires_grad_(True)
-            density = component_log_density(distribution, candidate.clamp(-1.0 + _EDGE, 1.0 - _EDGE)).exp()
+            if self.density == "reference":
+                log_density = reference_component_log_density(distribution, candidate)
+            else:
+                log_density = component_log_density(distribution, candidate.clamp(-1.0 + _EDGE, 1.0 - _EDGE))
+            density = log_density.exp()
             (gradient,) = th.autograd.grad(density.sum(), candidate)
         return action - self.learning_rate * gradient
 
@@ -117,6 +143,16 @@ class MASAdversary:
         with th.no_grad():
             mean, log_std, kwargs = actor.get_action_dist_params(obs)
         return copy.copy(actor.action_dist).proba_distribution(mean, log_std, **kwargs)
+
+
+def reference_component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
+    """``log N(a_i; mu_i, sigma_i)`` per component, shape (batch, d): the reference MAS's density.
+
+    The Gaussian of the pre-squash action (SB3's ``distribution.distribution``, the reference's
+    ``SACPolicy.distribution``) evaluated directly at the squashed action ``a``, without atanh or the
+    tanh correction.
+    """
+    return distribution.distribution.log_prob(action)
 
 
 def component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
@@ -217,6 +253,9 @@ class CAT(PlainSAC):
         this in a step (paper 1e-3)
     :param curriculum: the fractions n / N of the iterations at which the radius leaves 0 and reaches
         B (paper 0.2 and 0.8)
+    :param density: the density the MAS adversary descends: ``"reference"`` (the reference code's,
+        the pre-squash Gaussian at the action) or ``"squashed"`` (the policy's own sampling density);
+        see ``MASAdversary``
     """
 
     name = "cat"
@@ -228,6 +267,7 @@ class CAT(PlainSAC):
         max_steps: int = 25,
         tolerance: float = 1e-3,
         curriculum: tuple[float, float] = (0.2, 0.8),
+        density: str = "reference",
     ) -> None:
         if radius is not None and not (_is_number(radius) and 0 <= radius < math.inf):
             raise ValueError(
@@ -249,6 +289,7 @@ class CAT(PlainSAC):
         self.max_steps = max_steps
         self.tolerance = tolerance
         self.curriculum = (start, end)
+        self.density = _check_density(density)
         self._adversary: MASAdversary | None = None
         self._full_radius: float | None = radius
 
@@ -276,7 +317,9 @@ class CAT(PlainSAC):
             )
         if self.radius is None:
             self._full_radius = float(trainer.protagonist_view.shared_env.max_force)
-        self._adversary = MASAdversary(model.policy, self.learning_rate, self.max_steps, self.tolerance)
+        self._adversary = MASAdversary(
+            model.policy, self.learning_rate, self.max_steps, self.tolerance, self.density
+        )
         env = model.get_env()
         if isinstance(env, MASActionEnv):  # left on by a phase that was interrupted
             model.set_env(env.venv, force_reset=False)
@@ -314,6 +357,7 @@ class CAT(PlainSAC):
             "max_steps": self.max_steps,
             "tolerance": self.tolerance,
             "curriculum": list(self.curriculum),
+            "density": self.density,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -323,6 +367,14 @@ class CAT(PlainSAC):
         self.tolerance = state["tolerance"]
         start, end = state["curriculum"]
         self.curriculum = (start, end)
+        # checkpoints written before the option ran the squashed density
+        self.density = _check_density(state.get("density", "squashed"))
+
+
+def _check_density(density: Any) -> str:
+    if density not in DENSITIES:
+        raise ValueError(f"density must be one of {', '.join(map(repr, DENSITIES))}, got {density!r}")
+    return density
 
 
 def _is_number(value: Any) -> bool:

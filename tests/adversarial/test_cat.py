@@ -13,7 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import CAT, METHODS, CheckpointEveryIterations, IterationCallback
-from sb3_uacer.adversarial.cat import MASAdversary
+from sb3_uacer.adversarial.cat import DENSITIES, MASAdversary
 from sb3_uacer.envs import ProtagonistView, make_shared_env
 
 HORIZON = 20
@@ -75,33 +75,42 @@ def log_density(policy, observations: np.ndarray, actions: np.ndarray) -> np.nda
         return distribution.log_prob(th.as_tensor(actions)).numpy()
 
 
+@pytest.mark.parametrize("density", DENSITIES)
 @pytest.mark.parametrize("learning_rate", [3.0, 50.0])
 @pytest.mark.parametrize("radius", [0.01, 0.1, 0.5, 2.0, 4.0])
 def test_the_perturbation_never_leaves_the_l2_ball_nor_the_action_bounds(
-    policy, radius, learning_rate
+    policy, radius, learning_rate, density
 ) -> None:
     observations, actions = batch(256, seed=int(radius * 100))
-    perturbed, steps = MASAdversary(policy, learning_rate).perturb(observations, actions, radius)
+    adversary = MASAdversary(policy, learning_rate, density=density)
+    perturbed, steps = adversary.perturb(observations, actions, radius)
     change = np.linalg.norm(perturbed - actions, axis=1)
     assert (change <= radius * (1 + 1e-5) + 1e-6).all()
     assert (np.abs(perturbed) <= 1.0).all()
     assert ((steps >= 2) & (steps <= 27)).all()
 
 
-def hand_mas(mean, std, action, lr, max_steps, tolerance, radius):
-    """The reference MAS rules for one row, in float64, with the squashed Gaussian's per-component density.
+def gaussian(a, mean, std):
+    return np.exp(-((a - mean) ** 2) / (2 * std**2)) / (std * np.sqrt(2 * np.pi))
 
-    p_i(a) = N(atanh a; mu_i, s_i) / (1 - a^2 + 1e-6); two steps, then more while some component moves
+
+def hand_mas(mean, std, action, lr, max_steps, tolerance, radius, density="reference"):
+    """The reference MAS rules for one row, in float64, with the per-component density ``density``.
+
+    "reference": p_i(a) = N(a; mu_i, s_i), the pre-squash Gaussian at the action; "squashed":
+    p_i(a) = N(atanh a; mu_i, s_i) / (1 - a^2 + 1e-6). Two steps, then more while some component moves
     by more than ``tolerance`` (at most ``max_steps``); project the total change onto the L2 ball once.
     """
 
     def gradient(a):
+        if density == "reference":
+            return gaussian(a, mean, std) * -(a - mean) / std**2
         a = np.clip(a, -1 + 1e-6, 1 - 1e-6)
         u = np.arctanh(a)
-        density = np.exp(-((u - mean) ** 2) / (2 * std**2)) / (std * np.sqrt(2 * np.pi)) / (1 - a**2 + 1e-6)
+        p = np.exp(-((u - mean) ** 2) / (2 * std**2)) / (std * np.sqrt(2 * np.pi)) / (1 - a**2 + 1e-6)
         d_log = -(u - mean) / std**2 / (1 - a**2) + 2 * a / (1 - a**2 + 1e-6)
         inside = np.abs(np.clip(a, -1, 1)) < 1 - 1e-6
-        return density * d_log * inside
+        return p * d_log * inside
 
     previous = action - lr * gradient(action)
     current = previous - lr * gradient(previous)
@@ -116,7 +125,8 @@ def hand_mas(mean, std, action, lr, max_steps, tolerance, radius):
     return np.clip(action + change, -1, 1), steps
 
 
-def test_the_perturbation_follows_the_reference_rules_on_a_fixed_batch(policy) -> None:
+@pytest.mark.parametrize("density", DENSITIES)
+def test_the_perturbation_follows_the_reference_rules_on_a_fixed_batch(policy, density: str) -> None:
     """Descend the density (not its log), stop per component, project once at the end."""
     observations, actions = batch(32)
     obs, _ = policy.obs_to_tensor(observations)
@@ -127,10 +137,14 @@ def test_the_perturbation_follows_the_reference_rules_on_a_fixed_batch(policy) -
         (0.05, 25, 1e-3, 0.3),
         (0.05, 4, 1e-4, 10.0),
         (3.0, 25, 1e-3, 0.2),
+        (3.0, 25, 3e-2, 0.5),  # the reference density's tails are flat: a looser tolerance stops some rows
     ]:
-        got, steps = MASAdversary(policy, lr, max_steps, tolerance).perturb(observations, actions, radius)
+        adversary = MASAdversary(policy, lr, max_steps, tolerance, density)
+        got, steps = adversary.perturb(observations, actions, radius)
         hand = [
-            hand_mas(mean[i], std[i], actions[i].astype(np.float64), lr, max_steps, tolerance, radius)
+            hand_mas(
+                mean[i], std[i], actions[i].astype(np.float64), lr, max_steps, tolerance, radius, density
+            )
             for i in range(32)
         ]
         np.testing.assert_allclose(got, np.stack([h[0] for h in hand]), atol=2e-4)
@@ -138,14 +152,121 @@ def test_the_perturbation_follows_the_reference_rules_on_a_fixed_batch(policy) -
     assert len(np.unique(steps)) > 1
 
 
-def test_the_perturbation_lowers_the_protagonists_density(policy) -> None:
+def reference_log_density(policy, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """log prod_i N(a_i; mu_i, s_i), the pre-squash Gaussian at the action (the reference's density)."""
+    obs, _ = policy.obs_to_tensor(observations)
+    with th.no_grad():
+        mean, log_std, _ = policy.actor.get_action_dist_params(obs)
+    mean, std = mean.double().numpy(), log_std.exp().double().numpy()
+    return np.log(gaussian(actions.astype(np.float64), mean, std)).sum(axis=1)
+
+
+@pytest.mark.parametrize(
+    ("density", "measure"), [("squashed", log_density), ("reference", reference_log_density)]
+)
+def test_the_perturbation_lowers_the_protagonists_density(policy, density: str, measure) -> None:
     observations, _ = batch(128)
     obs, _ = policy.obs_to_tensor(observations)
     with th.no_grad():
         actions = policy.actor(obs).numpy()  # the protagonist's own samples
-    perturbed, _ = MASAdversary(policy).perturb(observations, actions, 0.2)
-    lower = log_density(policy, observations, perturbed) < log_density(policy, observations, actions)
+    perturbed, _ = MASAdversary(policy, density=density).perturb(observations, actions, 0.2)
+    lower = measure(policy, observations, perturbed) < measure(policy, observations, actions)
     assert lower.mean() > 0.9
+
+
+class OneJoint(gym.Env):
+    """Only spaces: a 1-d action in [-1, 1], as the dm_control tasks' (the reference's executed action)."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+def fixed_gaussian_model(algo: type, mean: float, std: float, env: gym.Env | None = None):
+    """A model whose pre-squash Gaussian is N(mean, std) in every state (the actor's heads set by hand),
+    and a few observations."""
+    policy_kwargs = dict(net_arch=[8], n_critics=2) if algo is UACERSAC else dict(net_arch=[8])
+    model = algo("MlpPolicy", env or OneJoint(), policy_kwargs=policy_kwargs, seed=0, **TINY)
+    with th.no_grad():
+        for head, value in ((model.actor.mu, mean), (model.actor.log_std, np.log(std))):
+            head.weight.zero_()
+            head.bias.fill_(value)
+    model.observation_space.seed(0)
+    observations = np.stack([model.observation_space.sample() for _ in range(5)])
+    obs, _ = model.policy.obs_to_tensor(observations)
+    with th.no_grad():
+        got_mean, got_log_std, _ = model.actor.get_action_dist_params(obs)
+    np.testing.assert_allclose(got_mean.numpy(), mean, rtol=1e-6)
+    np.testing.assert_allclose(got_log_std.exp().numpy(), std, rtol=1e-6)
+    return model, observations
+
+
+@pytest.mark.parametrize("algo", [SAC, UACERSAC])
+def test_the_reference_density_steps_down_the_pre_squash_gaussian_at_the_action(algo: type) -> None:
+    """By hand: a' = a - lr dN(a; mu, s)/da = a - lr N(a; mu, s) (-(a - mu) / s^2), twice (each step
+    moves less than the tolerance 1, so no more): the default density, as the reference's mas.py."""
+    mean, std, lr = 0.5, 0.6, 0.1
+    actions = np.array([[-0.9], [-0.2], [0.2], [0.45], [0.8]], np.float32)
+
+    def step(a):
+        density = np.exp(-((a - mean) ** 2) / (2 * std**2)) / (std * np.sqrt(2 * np.pi))
+        return a - lr * density * (-(a - mean) / std**2)
+
+    first = step(actions.astype(np.float64))
+    hand = step(first)
+    assert (np.abs(hand) < 1).all() and (np.abs(hand - first) < 1).all()  # no clip, two steps
+    model, observations = fixed_gaussian_model(algo, mean, std)
+    for adversary in (
+        MASAdversary(model.policy, lr, tolerance=1.0),
+        MASAdversary(model.policy, lr, tolerance=1.0, density="reference"),
+    ):
+        got, steps = adversary.perturb(observations, actions, radius=10.0)
+        np.testing.assert_allclose(got, hand, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(steps, 2)
+    # the first step alone: in 1-d both steps move the same way (away from mu), so the ball of radius
+    # |a_1 - a_0| cuts the total change back to the first step
+    for row in range(len(actions)):
+        radius = float(np.abs(first[row, 0] - actions[row, 0]))
+        got, _ = MASAdversary(model.policy, lr, tolerance=1.0).perturb(
+            observations[row : row + 1], actions[row : row + 1], radius
+        )
+        np.testing.assert_allclose(got, first[row : row + 1], rtol=1e-5, atol=1e-6)
+    squashed, _ = MASAdversary(model.policy, lr, tolerance=1.0, density="squashed").perturb(
+        observations, actions, radius=10.0
+    )
+    assert np.abs(squashed - hand).max() > 1e-2  # the hand formula tells the two densities apart
+    # CAT's default density builds the same adversary on the protagonist (Pendulum: normalised actions)
+    model, observations = fixed_gaussian_model(algo, mean, std, env=ProtagonistView(task))
+    trainer = AdversarialTrainer(model, None, method=CAT(learning_rate=lr, tolerance=1.0), n_iterations=2)
+    trainer.method.setup(trainer)
+    got, steps = trainer.method._adversary.perturb(observations, actions, radius=10.0)
+    np.testing.assert_allclose(got, hand, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(steps, 2)
+
+
+def test_the_two_densities_perturb_a_saturated_policy_differently() -> None:
+    """|mu| = 3: the sampled actions sit near tanh(3) = 0.995, 4 s below the pre-squash mean, where
+    N(a; mu, s) is tiny and flat (each step ~ 6e-3: all 27 steps, ~0.1 in all), while the squashed
+    density there is large and steep (the first step spends the whole budget)."""
+    mean, std, radius = 3.0, 0.5, 1.0
+    model, observations = fixed_gaussian_model(SAC, mean, std)
+    actions = np.tanh(mean + std * np.random.default_rng(1).standard_normal((5, 1))).astype(np.float32)
+    reference, reference_steps = MASAdversary(model.policy).perturb(observations, actions, radius)
+    squashed, _ = MASAdversary(model.policy, density="squashed").perturb(observations, actions, radius)
+    hand = [hand_mas(mean, std, a.astype(np.float64), 3.0, 25, 1e-3, radius) for a in actions]
+    np.testing.assert_allclose(reference, np.stack([h[0] for h in hand]), atol=1e-5)
+    np.testing.assert_array_equal(reference_steps, [h[1] for h in hand])
+    assert (reference_steps == 27).all()
+    assert (np.abs(reference - actions) < 0.15).all()
+    np.testing.assert_allclose(np.abs(squashed - actions), radius, rtol=1e-5)
+    hand = [hand_mas(mean, std, a.astype(np.float64), 3.0, 25, 1e-3, radius, "squashed")[0] for a in actions]
+    np.testing.assert_allclose(squashed, np.stack(hand), atol=1e-5)
 
 
 def test_the_radius_follows_the_curriculum() -> None:
@@ -257,8 +378,39 @@ def test_the_buffer_holds_the_executed_perturbed_action(algo: type) -> None:
     assert type(env) is DummyVecEnv and cat_env.actions[-1][0] == 1.5
 
 
+def test_the_density_is_part_of_the_method_state_and_reaches_the_adversary() -> None:
+    assert CAT().density == "reference" and CAT().state_dict()["density"] == "reference"
+    state = CAT(density="squashed").state_dict()
+    assert state["density"] == "squashed"
+    restored = CAT()
+    restored.load_state_dict(state)
+    assert restored.density == "squashed" and restored.state_dict() == state
+    older = {key: value for key, value in state.items() if key != "density"}  # before the option
+    restored = CAT()
+    restored.load_state_dict(older)
+    assert restored.density == "squashed"  # what those runs descended
+    for density in DENSITIES:
+        trainer = AdversarialTrainer(
+            protagonist(), None, method="cat", method_kwargs=dict(density=density), n_iterations=2
+        )
+        trainer.method.setup(trainer)
+        assert trainer.method._adversary.density == density
+
+
+@pytest.mark.parametrize("name", ["cat", "cat_uacer"])
+def test_the_shipped_configs_descend_the_reference_density(name: str) -> None:
+    from sb3_uacer import experiment
+
+    for task in ("WalkerRun", "Pendulum"):
+        config = experiment.load_config(f"zoo_configs/adversarial/{name}.yml", task)
+        assert config["method_kwargs"]["density"] == "reference"
+        assert CAT(**config["method_kwargs"]).density == "reference"
+
+
 def test_a_cat_run_resumes_exactly(tmp_path: Path) -> None:
-    settings = dict(radius=0.5, learning_rate=2.0, max_steps=10, tolerance=1e-2, curriculum=(0.1, 0.9))
+    settings = dict(
+        radius=0.5, learning_rate=2.0, max_steps=10, tolerance=1e-2, curriculum=(0.1, 0.9), density="squashed"
+    )
     straight = run(CAT(**settings), n_iterations=4, seed=3)
 
     class StopAfterTwo(IterationCallback):
@@ -300,10 +452,16 @@ def test_cat_is_registered_and_bad_arguments_are_reported() -> None:
         (dict(tolerance=-1e-3), "tolerance must be a finite number >= 0, got -0.001"),
         (dict(curriculum=(0.8, 0.2)), r"0 <= start <= end <= 1, got \(0.8, 0.2\)"),
         (dict(curriculum=0.5), r"curriculum must be \(start, end\), got 0.5"),
+        (dict(density="tanh"), "density must be one of 'reference', 'squashed', got 'tanh'"),
+        (dict(density=None), "density must be one of 'reference', 'squashed', got None"),
     ]
     for kwargs, message in bad:
         with pytest.raises(ValueError, match=message):
             CAT(**kwargs)
+    with pytest.raises(ValueError, match="density must be one of 'reference', 'squashed', got 'Reference'"):
+        AdversarialTrainer(model, None, method="cat", method_kwargs=dict(density="Reference"))
+    with pytest.raises(ValueError, match="density must be one of 'reference', 'squashed', got 'gaussian'"):
+        MASAdversary(model.policy, density="gaussian")
     td3 = TD3("MlpPolicy", ProtagonistView(task), policy_kwargs=dict(net_arch=[8]), **TINY)
     with pytest.raises(ValueError, match=r"needs the protagonist's policy density: .* got TD3"):
         AdversarialTrainer(td3, None, method="cat", n_iterations=1).learn()

@@ -9,6 +9,9 @@
 # once onto the L2 ball of radius B; B is 0 for the first 20% of iterations, then linear to B* until
 # 80%, where B* is the task's adversary force limit (the reference's new_adv_max_force: cartpole
 # 0.005, walker, hopper and cheetah 1.0; override with method_kwargs.radius).
+# The density is the reference's (density: reference): the Gaussian of the pre-squash action,
+# N(mu, sigma), evaluated at the executed action in [-1, 1]; density: squashed descends the policy's
+# own tanh-squashed sampling density instead.
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
 # (QARL's shared settings) and QARL's code (docs/reference.rst section 2): 200 iterations x 5 episodes per
@@ -42,7 +45,7 @@ pendulum_agent: &pendulum_agent
 
 CartpoleSwingupSparse:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -53,7 +56,7 @@ CartpoleSwingupSparse:
 # [choice] the dense swing-up (a task of this package) for small budgets: as cartpole
 CartpoleSwingup:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -63,7 +66,7 @@ CartpoleSwingup:
 
 WalkerRun:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -73,7 +76,7 @@ WalkerRun:
 
 HopperHop:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -83,7 +86,7 @@ HopperHop:
 
 CheetahRun:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -93,7 +96,7 @@ CheetahRun:
 
 Pendulum:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
   algo: uacer_sac
   n_iterations: 20
   episodes_per_agent: 1
