@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -105,33 +106,55 @@ class MASAdversary:
         :param action: the protagonist's actions there, normalised to [-1, 1], shape (batch, d)
         :param radius: B, the largest L2 norm of the change
         """
-        distribution = self._distribution(observation)
-        original = th.as_tensor(action, dtype=th.float32, device=self.policy.device)
-        current = self._step(distribution, original)
-        active = th.ones(len(current), dtype=th.bool, device=current.device)
-        steps = th.ones(len(current), dtype=th.int64, device=current.device)
+        step = self._descent_step(observation)
+        original = np.asarray(action, dtype=np.float32)
+        current = step(original)
+        active = np.ones(len(current), dtype=bool)
+        steps = np.ones(len(current), dtype=np.int64)
         for _ in range(self.max_steps + 1):
-            stepped = th.where(active[:, None], self._step(distribution, current), current)
-            moved = (stepped - current).abs().amax(dim=1)
+            stepped = np.where(active[:, None], step(current), current)
+            moved = np.abs(stepped - current).max(axis=1)
             steps += active
             current = stepped
             active &= moved > self.tolerance
             if not active.any():
                 break
         change = _project_onto_ball(current - original, radius)
-        return (original + change).clamp(-1.0, 1.0).cpu().numpy(), steps.cpu().numpy()
+        return np.clip(original + change, -1.0, 1.0), steps
 
-    def _step(self, distribution: Distribution, action: th.Tensor) -> th.Tensor:
-        """One descent step on the per-component densities."""
-        with th.enable_grad():
-            candidate = action.clone().requires_grad_(True)
-            if self.density == "reference":
-                log_density = reference_component_log_density(distribution, candidate)
-            else:
-                log_density = component_log_density(distribution, candidate.clamp(-1.0 + _EDGE, 1.0 - _EDGE))
-            density = log_density.exp()
-            (gradient,) = th.autograd.grad(density.sum(), candidate)
-        return action - self.learning_rate * gradient
+    def _descent_step(self, observation: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """``a -> a - lr grad p(a)`` at ``observation``'s distribution, on float32 host arrays.
+
+        The loop of a perturbation is a few dozen elementwise ops on (batch, d) arrays, cheaper on the
+        host than as torch ops (or device round trips); only the squashed density needs autograd.
+        """
+        distribution = self._distribution(observation)
+        if self.density == "reference":
+            # d/da N(a; mu, sigma) = -N(a; mu, sigma) (a - mu) / sigma^2, so a step is
+            # a + lr / (sigma^3 sqrt(2 pi)) exp(-(a - mu)^2 / (2 sigma^2)) (a - mu)
+            gaussian = distribution.distribution
+            mean = gaussian.loc.cpu().numpy()
+            std = gaussian.scale.cpu().numpy()
+            factor = (self.learning_rate / np.sqrt(2.0 * np.pi)) / std**3
+            exponent = np.float32(-0.5) / (std * std)
+
+            def reference_step(current: np.ndarray) -> np.ndarray:
+                offset = current - mean
+                return current + factor * np.exp(exponent * offset * offset) * offset
+
+            return reference_step
+
+        device = self.policy.device
+
+        def squashed_step(current: np.ndarray) -> np.ndarray:
+            with th.enable_grad():
+                candidate = th.as_tensor(current, device=device).requires_grad_(True)
+                edge = candidate.clamp(-1.0 + _EDGE, 1.0 - _EDGE)
+                density = component_log_density(distribution, edge).exp()
+                (gradient,) = th.autograd.grad(density.sum(), candidate)
+            return current - self.learning_rate * gradient.cpu().numpy()
+
+        return squashed_step
 
     def _distribution(self, observation: np.ndarray) -> Distribution:
         """The actor's action distribution at ``observation``, detached from its parameters.
@@ -145,16 +168,6 @@ class MASAdversary:
         return copy.copy(actor.action_dist).proba_distribution(mean, log_std, **kwargs)
 
 
-def reference_component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
-    """``log N(a_i; mu_i, sigma_i)`` per component, shape (batch, d): the reference MAS's density.
-
-    The Gaussian of the pre-squash action (SB3's ``distribution.distribution``, the reference's
-    ``SACPolicy.distribution``) evaluated directly at the squashed action ``a``, without atanh or the
-    tanh correction.
-    """
-    return distribution.distribution.log_prob(action)
-
-
 def component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
     """``log p_i(a_i | s)`` per component of a tanh-squashed diagonal Gaussian, shape (batch, d).
 
@@ -166,9 +179,9 @@ def component_log_density(distribution: Distribution, action: th.Tensor) -> th.T
     return gaussian.log_prob(raw) - th.log(1 - action**2 + 1e-6)
 
 
-def _project_onto_ball(change: th.Tensor, radius: float) -> th.Tensor:
-    norm = th.linalg.vector_norm(change, dim=1, keepdim=True)
-    return change * (radius / norm.clamp_min(1e-12)).clamp(max=1.0)
+def _project_onto_ball(change: np.ndarray, radius: float) -> np.ndarray:
+    norm = np.linalg.norm(change, axis=1, keepdims=True)
+    return change * np.minimum(radius / np.maximum(norm, 1e-12), 1.0).astype(change.dtype)
 
 
 class MASActionEnv(VecEnvWrapper):
