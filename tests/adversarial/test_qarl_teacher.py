@@ -197,15 +197,22 @@ def _return_bound_case() -> tuple[np.ndarray, np.ndarray, float]:
     return alphas, returns, bound
 
 
+def _update_with_answer(
+    monkeypatch: pytest.MonkeyPatch, answer: float, success: bool
+) -> tuple[QARLTemperatureTeacher, TeacherUpdate, np.ndarray, np.ndarray]:
+    """One update of the return-bound case whose optimiser answers ``answer`` (and ``success``)."""
+    alphas, returns, bound = _return_bound_case()
+    _with_optimizer_result(monkeypatch, answer, success=success)
+    teacher = QARLTemperatureTeacher(bound)
+    return teacher, _feed(teacher, alphas, returns), alphas, returns
+
+
 @pytest.mark.parametrize("answer", [45.0, 49.5, 30.0, 57.0])
 def test_a_successful_optimizer_answer_is_taken_as_it_is(
     monkeypatch: pytest.MonkeyPatch, answer: float
 ) -> None:
     # As in the reference code, success is trusted: not even the constraints are re-checked.
-    alphas, returns, bound = _return_bound_case()
-    _with_optimizer_result(monkeypatch, answer, success=True)
-    teacher = QARLTemperatureTeacher(bound)
-    outcome = _feed(teacher, alphas, returns)
+    teacher, outcome, _, _ = _update_with_answer(monkeypatch, answer, success=True)
     assert outcome.status == "updated"
     assert teacher.concentration == answer
     assert teacher.num_updates == 1
@@ -214,10 +221,7 @@ def test_a_successful_optimizer_answer_is_taken_as_it_is(
 def test_an_unsuccessful_answer_that_is_feasible_and_closer_to_the_target_is_taken(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    alphas, returns, bound = _return_bound_case()
-    _with_optimizer_result(monkeypatch, 49.5, success=False)
-    teacher = QARLTemperatureTeacher(bound)
-    outcome = _feed(teacher, alphas, returns)
+    teacher, outcome, alphas, returns = _update_with_answer(monkeypatch, 49.5, success=False)
     assert outcome.status == "updated"
     assert teacher.concentration == 49.5
     assert outcome.weighted_return == pytest.approx(
@@ -231,10 +235,7 @@ def test_an_unsuccessful_answer_that_is_feasible_and_closer_to_the_target_is_tak
 def test_an_unsuccessful_answer_that_breaks_the_problem_or_does_not_improve_is_dropped(
     monkeypatch: pytest.MonkeyPatch, answer: float
 ) -> None:
-    alphas, returns, bound = _return_bound_case()
-    _with_optimizer_result(monkeypatch, answer, success=False)
-    teacher = QARLTemperatureTeacher(bound)
-    outcome = _feed(teacher, alphas, returns)
+    teacher, outcome, _, returns = _update_with_answer(monkeypatch, answer, success=False)
     assert outcome.status == "optimizer_failed"
     assert teacher.concentration == 50.0
     assert (outcome.new_concentration, outcome.kl_step, outcome.weighted_return) == (
