@@ -5,8 +5,8 @@
 
 Per run: gradient steps (per agent: (env steps - learning_starts) / train_freq) times the measured cost
 of one gradient step at the run's K and diversity, plus every training env step at the measured rollout
-cost and every robustness-sweep step at the sweep cost measured for the run's task and
-``evaluation.n_envs`` (``SWEEP_MS``). The gradient-step costs are benchmarks/throughput.md's ms per env
+cost, every robustness-sweep step at the sweep cost measured for the run's task and
+``evaluation.n_envs`` (``SWEEP_MS``), and for CAT every perturbed env step at ``MAS_MS``. The gradient-step costs are benchmarks/throughput.md's ms per env
 step (one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated
 linearly in K between the measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
 (2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower), ``amx-fp32`` and
@@ -39,6 +39,10 @@ SWEEP_MS = {
 """ms per robustness-sweep episode step (3 x 256 actor's predict + physics) by task and ``evaluation.n_envs``:
 ``python benchmarks/sweep_throughput.py --rounds 5`` on one thread of a 2-core AMD EPYC (2026-12-17,
 benchmarks/sweep_throughput.md). The other costs are other machines': a mix, as an estimate."""
+MAS_MS = {"reference": 0.74, "squashed": 3.03}
+"""ms per CAT env step perturbed by MAS, by density, at the full radius (the reference density's
+descent runs all 27 steps at any radius > 0): ``python benchmarks/mas_cost.py`` on WalkerRun, one
+thread of the 2-core AMD EPYC (2026-12-17, benchmarks/mas_cost.md)."""
 ONE_THREAD = 1.47
 """1-thread / 2-thread time of a gradient step (PERFORMANCE.md: SB3 SAC 43.3 / 29.5 ms)."""
 
@@ -89,6 +93,11 @@ def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> t
             f"{config['source']}: no sweep cost measured for {task} with n_envs {n_envs}: see SWEEP_MS"
         )
     other_ms = agents * env_steps * ROLLOUT_MS + eval_steps * SWEEP_MS[task][n_envs]
+    if config["method"] == "cat":  # MAS runs in the iterations whose radius is above 0
+        method = METHODS["cat"](**config.get("method_kwargs", {}))
+        start = method.curriculum[0]
+        perturbed = sum(i / n_iterations > start for i in range(1, n_iterations + 1)) / n_iterations
+        other_ms += perturbed * env_steps * MAS_MS[method.density]
     kind = f"{'adversarial' if agents == 2 else 'single agent'}, K = {k}{' diverse' if diversity else ''}"
     return agents * gradient_steps * gradient_ms / 3.6e6, other_ms / 3.6e6, kind
 
