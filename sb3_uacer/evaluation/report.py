@@ -222,6 +222,33 @@ def _summary_entry(value: MeanSE | None) -> dict[str, float | int | None] | None
     return {**finite, "n": value.n}
 
 
+def _last_point(record: RobustnessRecord) -> int:
+    """Where a record's last evaluation lies: its iteration, or its timestep for a plain SB3 run."""
+    return int(record.iterations[-1] if record.iterations[-1] >= 0 else record.timesteps[-1])
+
+
+def final_runs(
+    task: str, method: str, runs: list[Run], notes: list[str]
+) -> list[tuple[Run, RobustnessRecord]]:
+    """The runs (with their records) whose last evaluation is the latest of ``method``'s seeds.
+
+    What "final" compares: a seed that stopped earlier (a crash, a sweep still running, an early stop)
+    is left out of the final robustness, the heat map and the K analysis, with a note, instead of
+    averaging its earlier protagonist with the others' final ones.
+    """
+    recorded = [(run, run.record) for run in runs if run.record is not None]
+    if not recorded:
+        return []
+    latest = max(_last_point(record) for _, record in recorded)
+    for run, record in recorded:
+        if _last_point(record) != latest:
+            notes.append(
+                f"{task}/{method}: {run.path} last evaluated at {_last_point(record)} (the others at "
+                f"{latest}); left out of the final robustness, heat map and K analysis"
+            )
+    return [(run, record) for run, record in recorded if _last_point(record) == latest]
+
+
 def _write(path: Path, text: str, result: Report) -> None:
     path.write_text(text)
     result.files.append(path)
@@ -260,18 +287,23 @@ def report(
         plotting = None
     for task, task_runs in sorted(by_task.items()):
         method_runs = {method: task_runs[method] for method in order if method in task_runs}
+        finals = {method: final_runs(task, method, runs, notes) for method, runs in method_runs.items()}
         if plotting is not None:
-            _task_figures(plotting, task, method_runs, out_dir, result)
+            _task_figures(plotting, task, method_runs, finals, out_dir, result)
         for method, runs_here in method_runs.items():
             records = [run.record for run in runs_here if run.record is not None]
             if len(records) == 1:
                 notes.append(f"{task}/{method}: one seed with a record; no standard error or confidence band")
-            if records:
-                final[method][task] = mean_se([record.robustness[-1] for record in records])
+            if finals[method]:
+                final[method][task] = mean_se([record.robustness[-1] for _, record in finals[method]])
             per_seed = []
             for run in runs_here:
                 if run.record is not None and len(run.record) < 2:
                     notes.append(f"{run.path}: one evaluation only; left out of the stability metric")
+                elif run.record is not None and not np.isfinite(run.record.robustness).all():
+                    notes.append(
+                        f"{run.path}: a robustness number is not finite; left out of the stability metric"
+                    )
                 elif run.record is not None:
                     per_seed.append(training_stability(run.record.robustness))
             if per_seed:
@@ -341,7 +373,12 @@ def report(
 
 
 def _task_figures(
-    plotting: ModuleType, task: str, method_runs: dict[str, list[Run]], out_dir: Path, result: Report
+    plotting: ModuleType,
+    task: str,
+    method_runs: dict[str, list[Run]],
+    finals: dict[str, list[tuple[Run, RobustnessRecord]]],
+    out_dir: Path,
+    result: Report,
 ) -> None:
     """The curves, heat maps and K-analysis box plots of one task (``plotting``: the figures module, which needs matplotlib)."""
     recorded = {
@@ -365,11 +402,12 @@ def _task_figures(
 
     grid = records[0].grid
     final_grids = {}
-    for method, pairs in recorded.items():
-        matching = [record.grids[-1] for _, record in pairs if record.grid == grid]
-        if len(matching) < len(pairs):
+    for method in recorded:
+        matching = [record.grids[-1] for _, record in finals[method] if record.grid == grid]
+        if len(matching) < len(finals[method]):
             result.notes.append(
-                f"{task}/{method}: {len(pairs) - len(matching)} seed(s) swept another grid; not in the heat map"
+                f"{task}/{method}: {len(finals[method]) - len(matching)} seed(s) swept another grid; "
+                "not in the heat map"
             )
         if matching:
             final_grids[method] = np.mean(matching, axis=0)
@@ -378,8 +416,8 @@ def _task_figures(
     )
 
     families: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for pairs in recorded.values():
-        for run, record in pairs:
+    for method in recorded:
+        for run, record in finals[method]:
             if run.n_critics is not None:
                 families[run.family][run.n_critics].append(float(record.robustness[-1]))
     for family, by_size in sorted(families.items()):

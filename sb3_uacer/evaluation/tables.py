@@ -3,9 +3,10 @@
 Rows are methods, columns tasks, cells mean +- standard error over seeds (:class:`MeanSE`). In each
 column the best mean is bold and the second best underlined; "best" is the lowest for the stability
 metric and the highest for returns. Ranks use the means as printed (rounded to ``decimals``), so equal
-printed numbers get equal marks. A missing cell prints a dash; a cell from one seed prints its mean
-and ``(n=1)``, since it has no standard error; an infinite mean (a stability metric with a fall from
-zero) prints without a standard error.
+printed numbers get equal marks. A missing cell prints a dash; a cell from fewer seeds than the
+table's fullest cell names its count, ``(n=2)``, and one from a single seed prints its mean alone, with
+``(n=1)``, since it has no standard error; an infinite mean (a stability metric with a fall from zero)
+prints without a standard error.
 """
 
 from __future__ import annotations
@@ -52,18 +53,25 @@ def _columns(cells: Cells, columns: Sequence[str] | None) -> list[str]:
     return list(dict.fromkeys(column for values in cells.values() for column in values))
 
 
-def _cell_text(value: MeanSE, decimals: int, latex: bool) -> str:
-    """``mean ± sem``, or the mean alone where there is no standard error (one seed, an infinite mean)."""
+def _cell_text(value: MeanSE, decimals: int, latex: bool, full_n: int) -> str:
+    """``mean ± sem``, or the mean alone where there is no standard error (one seed, an infinite mean);
+    with the seed count when it is below ``full_n``, the table's largest."""
     if math.isinf(value.mean):
         mean = ("" if value.mean > 0 else "-") + (r"\infty" if latex else "∞")
     else:
         mean = f"{value.mean:.{decimals}f}"
     no_sem = value.n == 1 or math.isnan(value.sem)
+    fewer = value.n == 1 or value.n < full_n
     if latex:
         text = f"${mean}$" if no_sem else f"${mean}\\pm{value.sem:.{decimals}f}$"
-        return text + (" ($n=1$)" if value.n == 1 else "")
+        return text + (f" ($n={value.n}$)" if fewer else "")
     text = mean if no_sem else f"{mean} ± {value.sem:.{decimals}f}"
-    return text + (" (n=1)" if value.n == 1 else "")
+    return text + (f" (n={value.n})" if fewer else "")
+
+
+def _full_n(cells: Cells) -> int:
+    """The most seeds behind any cell of the table."""
+    return max((value.n for values in cells.values() for value in values.values()), default=0)
 
 
 def markdown_table(
@@ -77,11 +85,12 @@ def markdown_table(
     """A GitHub Markdown table; the second best is underlined with ``<u>``, which GitHub renders."""
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
+    full_n = _full_n(cells)
 
     def cell(row: str, column: str) -> str:
         if column not in cells[row]:
             return "—"
-        text = _cell_text(cells[row][column], decimals, latex=False)
+        text = _cell_text(cells[row][column], decimals, latex=False, full_n=full_n)
         mark = marks.get((row, column))
         return f"**{text}**" if mark == "best" else f"<u>{text}</u>" if mark == "second" else text
 
@@ -109,11 +118,12 @@ def latex_table(
     """A LaTeX ``tabular`` (needs the booktabs package), best in ``\\boldmath``, second ``\\underline``."""
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
+    full_n = _full_n(cells)
 
     def cell(row: str, column: str) -> str:
         if column not in cells[row]:
             return "--"
-        text = _cell_text(cells[row][column], decimals, latex=True)
+        text = _cell_text(cells[row][column], decimals, latex=True, full_n=full_n)
         mark = marks.get((row, column))
         return (
             f"{{\\boldmath {text}}}"

@@ -65,7 +65,8 @@ def test_report_writes_every_file_with_the_hand_computed_numbers(runs_dir, tmp_p
     ]
     robustness = (out / "robustness.md").read_text().splitlines()
     assert robustness[2:] == [
-        "| QARL | **1.000 (n=1)** | 2.500 ± 0.500 |",  # the only method on cartpole
+        # the only method on cartpole; on Pendulum seed 1 stopped at iteration 10: not a final number
+        "| QARL | **1.000 (n=1)** | 3.000 (n=1) |",
         "| UACER | — | <u>7.000 ± 2.000</u> |",
         "| UACER-K2 | — | **8.000 (n=1)** |",
     ]
@@ -90,6 +91,7 @@ def test_report_writes_every_file_with_the_hand_computed_numbers(runs_dir, tmp_p
         "Pendulum/UACER-K2: no worst_case.json",
         "CartpoleSwingupSparse/QARL/seed_0: one evaluation only",
         "Pendulum/UACER-K2: one seed with a record",
+        "QARL/seed_1 last evaluated at 10 (the others at 15); left out of the final robustness",
     ):
         assert fragment in notes
     report_md = (out / "report.md").read_text()
@@ -198,3 +200,13 @@ def test_a_record_keeps_its_perturbation_protocol(tmp_path):
     loaded = load_robustness_record(tmp_path / "r.npz")
     assert loaded.protocol == "reference" and loaded.same_protocol(record)
     assert not loaded.same_protocol(RobustnessRecord.empty(GRID, 1, False, 0))
+
+
+def test_a_seed_with_a_non_finite_robustness_number_is_left_out_of_the_stability_alone(tmp_path):
+    _run(tmp_path / "runs", "Pendulum", "SAC", 0, [10.0, float("nan"), 9.0])
+    _run(tmp_path / "runs", "Pendulum", "SAC", 1, [10.0, 5.0, 5.0])  # 50% then 0 -> 25
+    result = report(tmp_path / "runs", tmp_path / "out")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())["Pendulum"]["SAC"]
+    assert summary["stability"]["mean"] == 25.0 and summary["stability"]["n"] == 1
+    assert summary["final_robustness"]["n"] == 2
+    assert any("seed_0: a robustness number is not finite" in note for note in result.notes)

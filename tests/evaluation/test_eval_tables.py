@@ -90,3 +90,12 @@ def test_latex_table_with_infinite_stability_and_escaped_names():
 )
 def test_latex_escape(text, escaped):
     assert latex_escape(text) == escaped
+
+
+def test_a_cell_from_fewer_seeds_than_the_others_names_its_count():
+    cells = {"A": {"X": MeanSE(2.0, 0.5, 5)}, "B": {"X": MeanSE(1.0, 0.25, 3)}}
+    assert markdown_table(cells, higher_is_better=True).splitlines()[2:] == [
+        "| A | **2.000 ± 0.500** |",
+        "| B | <u>1.000 ± 0.250 (n=3)</u> |",
+    ]
+    assert r"\underline{$1.000\pm0.250$ ($n=3$)}" in latex_table(cells, higher_is_better=True)
