@@ -16,21 +16,31 @@ from numpy.typing import ArrayLike
 from scipy import stats
 
 
-def training_stability(robustness: ArrayLike) -> float:
+STABILITY_PAIRS = ("decreases", "all")
+"""Which consecutive pairs :func:`training_stability` averages over."""
+
+
+def training_stability(robustness: ArrayLike, pairs: str = "decreases") -> float:
     """Mean percentage decrease of the robustness number between consecutive evaluations.
 
-    ``mean over i of max(0, (R_i - R_{i+1}) / |R_i|) * 100`` over the n - 1 consecutive pairs: the paper
-    says only "percentage decrease ... averaged over the entire training process", so this definition is
-    the project's choice (docs/reference.rst section 4). Increases count as 0, so a non-decreasing sequence scores 0;
-    lower is more stable.
+    The decrease of a pair is ``(R_i - R_{i+1}) / |R_i| * 100``. The paper: "computing the percentage
+    decrease ... between consecutive (i.e., i and i+1) robustness evaluations and averaging these
+    decreases over the entire training process". ``pairs="decreases"`` (default) averages over the
+    pairs that decreased, 0 when none did: the paper's Table III needs it (its SAC MixedNE-LD on the
+    sparse cartpole, 88.3%, is out of reach of the mean over all pairs, at most 81% with that task's
+    returns). ``pairs="all"`` averages over all n - 1 pairs, increases counting 0. Lower is more
+    stable.
 
-    A pair with ``R_i = 0`` counts 0 when ``R_{i+1} >= 0`` (no decrease) and ``inf`` when ``R_{i+1} < 0``
-    (a fall from zero is unbounded relative to zero), which makes the metric ``inf``: sparse tasks often
-    score exactly 0 before they learn, and never below 0.
+    A pair with ``R_i = 0`` decreases by ``inf`` when ``R_{i+1} < 0`` (a fall from zero is unbounded
+    relative to zero), which makes the metric ``inf``; from 0 to ``R_{i+1} >= 0`` is no decrease.
 
     :param robustness: the robustness numbers in evaluation order.
-    :raises ValueError: with fewer than two values (no pair) or a value that is not finite.
+    :param pairs: ``"decreases"`` or ``"all"`` (above).
+    :raises ValueError: with fewer than two values (no pair), a value that is not finite, or another
+        ``pairs``.
     """
+    if pairs not in STABILITY_PAIRS:
+        raise ValueError(f"pairs must be one of {', '.join(map(repr, STABILITY_PAIRS))}, got {pairs!r}")
     values = np.asarray(robustness, dtype=np.float64)
     if values.ndim != 1 or values.size < 2:
         raise ValueError(
@@ -42,6 +52,10 @@ def training_stability(robustness: ArrayLike) -> float:
     decrease = np.maximum(before - after, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         relative = np.where(decrease > 0.0, decrease / np.abs(before), 0.0)
+    if pairs == "decreases":
+        relative = relative[decrease > 0.0]
+        if relative.size == 0:
+            return 0.0
     return float(relative.mean() * 100.0)
 
 

@@ -9,18 +9,32 @@ from sb3_uacer.evaluation import confidence_band, mean_se, stability_over_seeds,
 
 
 @pytest.mark.parametrize(
-    ("robustness", "expected"),
+    ("robustness", "decreases", "all_pairs"),
     [
-        ([100.0, 80.0, 90.0, 45.0], (20.0 + 0.0 + 50.0) / 3),
-        ([-100.0, -150.0, -120.0], (50.0 + 0.0) / 2),  # negative returns: relative to |R_i|
-        ([0.0, 0.0, 5.0, 0.0], (0.0 + 0.0 + 100.0) / 3),  # R_i = 0 without a decrease counts 0
-        ([1.0, 2.0, 3.0, 10.0], 0.0),  # monotone increasing
-        ([7.0, 7.0], 0.0),
-        ([50.0, -50.0], 200.0),
+        ([100.0, 80.0, 90.0, 45.0], (20.0 + 50.0) / 2, (20.0 + 0.0 + 50.0) / 3),
+        ([-100.0, -150.0, -120.0], 50.0, (50.0 + 0.0) / 2),  # negative returns: relative to |R_i|
+        ([0.0, 0.0, 5.0, 0.0], 100.0, (0.0 + 0.0 + 100.0) / 3),  # R_i = 0 without a decrease: none
+        ([1.0, 2.0, 3.0, 10.0], 0.0, 0.0),  # monotone increasing: no decrease to average
+        ([7.0, 7.0], 0.0, 0.0),
+        ([50.0, -50.0], 200.0, 200.0),
     ],
 )
-def test_training_stability_matches_hand_computation(robustness, expected):
-    assert training_stability(robustness) == pytest.approx(expected, rel=1e-12)
+def test_training_stability_matches_hand_computation(robustness, decreases, all_pairs):
+    assert training_stability(robustness) == pytest.approx(decreases, rel=1e-12)
+    assert training_stability(robustness, pairs="decreases") == pytest.approx(decreases, rel=1e-12)
+    assert training_stability(robustness, pairs="all") == pytest.approx(all_pairs, rel=1e-12)
+
+
+def test_the_default_reaches_the_papers_sparse_cartpole_numbers():
+    """A return flickering between 0 and small values (the paper's MixedNE-LD there: 88.3%)."""
+    flicker = [5.0, 0.0, 2.0, 0.0, 3.0, 0.3, 1.0, 0.0]
+    assert training_stability(flicker) == pytest.approx((100.0 + 100.0 + 90.0 + 100.0) / 4)
+    assert training_stability(flicker, pairs="all") == pytest.approx(390.0 / 7)
+
+
+def test_training_stability_names_an_unknown_pairs_choice():
+    with pytest.raises(ValueError, match=r"pairs must be one of 'decreases', 'all', got 'some'"):
+        training_stability([1.0, 0.5], pairs="some")
 
 
 def test_a_fall_from_zero_is_an_infinite_decrease():
@@ -46,6 +60,8 @@ def test_stability_over_seeds_is_mean_and_standard_error_of_the_per_seed_metric(
     # seed 1: 20%; seed 2: (50% + 50%) / 2 = 50%
     summary = stability_over_seeds([[100.0, 80.0], [100.0, 50.0, 25.0]])
     assert summary == pytest.approx((35.0, 15.0, 2))
+    # seed 1: 20%; seed 2: the one decrease, 50% (the increase is not averaged in)
+    assert stability_over_seeds([[100.0, 80.0], [100.0, 50.0, 60.0]]) == pytest.approx((35.0, 15.0, 2))
 
 
 def _t_quantile_df2(p: float) -> float:

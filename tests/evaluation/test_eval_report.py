@@ -28,11 +28,11 @@ def _run(root, task: str, method: str, seed: int, robustness: list[float], worst
 @pytest.fixture
 def runs_dir(tmp_path):
     root = tmp_path / "runs"
-    # stability per seed: 20% then 0 -> 10; 50% then 0 -> 25
+    # stability per seed (the mean of the decreases): 20% (then an increase); 50% (then none)
     _run(root, "Pendulum", "UACER", 0, [10.0, 8.0, 9.0], 100.0, n_critics=5, family="UACER")
     _run(root, "Pendulum", "UACER", 1, [10.0, 5.0, 5.0], 110.0, n_critics=5, family="UACER")
     _run(root, "Pendulum", "UACER-K2", 0, [4.0, 6.0, 8.0], n_critics=2, family="UACER")
-    _run(root, "Pendulum", "QARL", 0, [2.0, 4.0, 3.0], 50.0, n_critics=None)  # 0 then 25% -> 12.5
+    _run(root, "Pendulum", "QARL", 0, [2.0, 4.0, 3.0], 50.0, n_critics=None)  # 25%
     _run(root, "Pendulum", "QARL", 1, [1.0, 2.0], n_critics=None)  # 0
     (root / "Pendulum" / "QARL" / "seed_2").mkdir()
     (root / "Pendulum" / "QARL" / "seed_2" / "robustness.npz").write_text("torn")
@@ -59,8 +59,8 @@ def test_report_writes_every_file_with_the_hand_computed_numbers(runs_dir, tmp_p
     stability = (out / "stability.md").read_text().splitlines()
     assert stability[0] == "| Method | Pendulum |"  # the cartpole run has one evaluation: no stability
     assert stability[2:] == [
-        "| QARL | <u>6.250 ± 6.250</u> |",
-        "| UACER | 17.500 ± 7.500 |",
+        "| QARL | <u>12.500 ± 12.500</u> |",
+        "| UACER | 35.000 ± 15.000 |",
         "| UACER-K2 | **0.000 (n=1)** |",
     ]
     robustness = (out / "robustness.md").read_text().splitlines()
@@ -77,7 +77,7 @@ def test_report_writes_every_file_with_the_hand_computed_numbers(runs_dir, tmp_p
     summary = json.loads((out / "summary.json").read_text())
     assert summary["Pendulum"]["UACER"] == {
         "seeds": [0, 1],
-        "stability": {"mean": 17.5, "sem": 7.5, "n": 2},
+        "stability": {"mean": 35.0, "sem": 15.0, "n": 2},
         "final_robustness": {"mean": 7.0, "sem": 2.0, "n": 2},
         "worst_case_return": {"mean": 105.0, "sem": 5.0, "n": 2},
     }
@@ -204,9 +204,9 @@ def test_a_record_keeps_its_perturbation_protocol(tmp_path):
 
 def test_a_seed_with_a_non_finite_robustness_number_is_left_out_of_the_stability_alone(tmp_path):
     _run(tmp_path / "runs", "Pendulum", "SAC", 0, [10.0, float("nan"), 9.0])
-    _run(tmp_path / "runs", "Pendulum", "SAC", 1, [10.0, 5.0, 5.0])  # 50% then 0 -> 25
+    _run(tmp_path / "runs", "Pendulum", "SAC", 1, [10.0, 5.0, 5.0])  # one decrease: 50%
     result = report(tmp_path / "runs", tmp_path / "out")
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())["Pendulum"]["SAC"]
-    assert summary["stability"]["mean"] == 25.0 and summary["stability"]["n"] == 1
+    assert summary["stability"]["mean"] == 50.0 and summary["stability"]["n"] == 1
     assert summary["final_robustness"]["n"] == 2
     assert any("seed_0: a robustness number is not finite" in note for note in result.notes)
