@@ -1,7 +1,7 @@
 """The training-stability metric (paper Table III) and the across-seed statistics of the tables and figures.
 
 Tables report mean +- standard error over seeds; curves show the mean with a Student-t 95% confidence
-band, the paper's shaded regions. Missing values (a seed that stopped early, a seed without a file)
+band, the paper's shaded regions, built as the reference code's plotting builds it. Missing values (a seed that stopped early, a seed without a file)
 are NaN and are left out of every statistic.
 """
 
@@ -14,7 +14,6 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
-
 
 STABILITY_PAIRS = ("decreases", "all")
 """Which consecutive pairs :func:`training_stability` averages over."""
@@ -88,7 +87,10 @@ def stability_over_seeds(robustness_curves: Iterable[ArrayLike]) -> MeanSE:
 
 @dataclass(frozen=True)
 class ConfidenceBand:
-    """Per-point statistics of curves across seeds; bounds are NaN where fewer than two seeds have a value."""
+    """Per-point statistics of curves across seeds; bounds are NaN where fewer than two seeds have a value.
+
+    ``sem`` is the ``std / sqrt(n)`` the bounds are built from (with the band's ``ddof``).
+    """
 
     mean: np.ndarray
     sem: np.ndarray
@@ -97,13 +99,20 @@ class ConfidenceBand:
     n: np.ndarray
 
 
-def confidence_band(curves: ArrayLike, confidence: float = 0.95) -> ConfidenceBand:
-    """Mean, standard error and Student-t ``confidence`` interval per point of ``curves`` (seeds x points).
+def confidence_band(curves: ArrayLike, confidence: float = 0.95, ddof: int = 0) -> ConfidenceBand:
+    """Mean and Student-t ``confidence`` interval per point of ``curves`` (seeds x points).
 
-    NaN marks a seed without a value at that point; each point uses the seeds that have one.
+    ``mean +- t_{(1 + confidence) / 2, n - 1} std / sqrt(n)``. With ``ddof=0`` (default) ``std`` is
+    numpy's default, the population std, as in the reference code's ``plot_results.py``
+    (``calculate_95_confidence_interval``), from which the paper's shaded regions most likely come;
+    ``ddof=1`` (the sample std) gives the textbook interval, wider by ``sqrt(n / (n - 1))``: 1.118 at
+    the paper's five seeds. NaN marks a seed without a value at that point; each point uses the seeds
+    that have one.
     """
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if ddof not in (0, 1):
+        raise ValueError(f"ddof must be 0 (the reference's band) or 1 (the textbook's), got {ddof!r}")
     array = np.atleast_2d(np.asarray(curves, dtype=np.float64))
     if array.ndim != 2:
         raise ValueError(f"curves must be 2-D (seeds x points), got shape {array.shape}")
@@ -112,6 +121,7 @@ def confidence_band(curves: ArrayLike, confidence: float = 0.95) -> ConfidenceBa
     masked = np.ma.masked_invalid(array)
     n = masked.count(axis=0)
     mean = masked.mean(axis=0).filled(np.nan)
-    sem = (masked.std(axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))).filled(np.nan)
+    sem = (masked.std(axis=0, ddof=ddof) / np.sqrt(np.maximum(n, 1))).filled(np.nan)
+    sem[n < 2] = np.nan  # one seed: no spread, no band
     half_width = stats.t.ppf(0.5 + confidence / 2.0, df=n - 1) * sem
     return ConfidenceBand(mean, sem, mean - half_width, mean + half_width, n)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from sb3_uacer.evaluation import confidence_band, mean_se, stability_over_seeds, training_stability
 
@@ -70,17 +71,29 @@ def _t_quantile_df2(p: float) -> float:
 
 
 @pytest.mark.parametrize("confidence", [0.95, 0.5])
-def test_confidence_band_matches_hand_computation(confidence):
+@pytest.mark.parametrize("ddof", [0, 1])
+def test_confidence_band_matches_hand_computation(confidence, ddof):
     curves = [[1.0, 2.0, math.nan], [3.0, 6.0, math.nan], [5.0, 4.0, 7.0]]
-    band = confidence_band(curves, confidence)
+    band = confidence_band(curves, confidence, ddof=ddof)
     np.testing.assert_array_equal(band.n, [3, 3, 1])
     np.testing.assert_allclose(band.mean, [3.0, 4.0, 7.0])
-    sem = 2.0 / math.sqrt(3.0)  # both full columns have sample std 2
+    # both full columns: sum of squared deviations 8, so std sqrt(8 / 3) (ddof 0) or 2 (ddof 1)
+    sem = math.sqrt(8.0 / (3 - ddof)) / math.sqrt(3.0)
     np.testing.assert_allclose(band.sem[:2], [sem, sem])
     half = _t_quantile_df2(0.5 + confidence / 2) * sem
     np.testing.assert_allclose(band.lower[:2], [3.0 - half, 4.0 - half])
     np.testing.assert_allclose(band.upper[:2], [3.0 + half, 4.0 + half])
     assert np.isnan([band.sem[2], band.lower[2], band.upper[2]]).all()  # one seed: no interval
+
+
+def test_the_default_band_is_the_reference_codes():
+    """plot_results.py: mean +- |t.ppf(0.025, n - 1)| * np.std(values) / sqrt(n), numpy's ddof 0."""
+    seeds = np.array([[1.0, 10.0], [2.0, 12.0], [4.0, 11.0], [8.0, 20.0], [9.0, 15.0]])
+    t_crit = abs(stats.t.ppf(0.025, 4))
+    half = t_crit * np.std(seeds, axis=0) / math.sqrt(5)
+    band = confidence_band(seeds)
+    np.testing.assert_allclose(band.lower, seeds.mean(axis=0) - half, rtol=1e-12)
+    np.testing.assert_allclose(band.upper, seeds.mean(axis=0) + half, rtol=1e-12)
 
 
 def test_confidence_band_refuses_bad_input():
@@ -90,3 +103,5 @@ def test_confidence_band_refuses_bad_input():
         confidence_band([[1.0]], confidence=1.0)
     with pytest.raises(ValueError, match="2-D"):
         confidence_band(np.zeros((2, 2, 2)))
+    with pytest.raises(ValueError, match=r"ddof must be 0 .* or 1 .*, got 2"):
+        confidence_band([[1.0]], ddof=2)
