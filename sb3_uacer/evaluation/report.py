@@ -222,6 +222,14 @@ def _summary_entry(value: MeanSE | None) -> dict[str, float | int | None] | None
     return {**finite, "n": value.n}
 
 
+SPREAD_NOTE = (
+    "Cells: mean ± standard error over seeds, as the paper's tables say. The paper's ± values behave "
+    "like standard deviations instead (e.g. Hopper RARL 14.267 ± 15.725 on returns >= 0, where a standard "
+    "error over 5 seeds cannot exceed the mean): to compare with them, multiply ours by sqrt(n)."
+)
+"""The line under report.md's title that says what the cells' ± is."""
+
+
 def _last_point(record: RobustnessRecord) -> int:
     """Where a record's last evaluation lies: its iteration, or its timestep for a plain SB3 run."""
     return int(record.iterations[-1] if record.iterations[-1] >= 0 else record.timesteps[-1])
@@ -356,6 +364,8 @@ def report(
     text = "\n".join(
         [
             f"# {title or f'Robustness report of {runs_dir}'}",
+            "",
+            SPREAD_NOTE,
             "",
             *sections,
             "## Figures",

@@ -97,6 +97,7 @@ def test_report_writes_every_file_with_the_hand_computed_numbers(runs_dir, tmp_p
     report_md = (out / "report.md").read_text()
     assert "\n".join(stability) in report_md and "- [curves_Pendulum.png](curves_Pendulum.png)" in report_md
     assert "seed_2/robustness.npz: unreadable" in report_md
+    assert "mean ± standard error over seeds" in report_md.splitlines()[2]
 
 
 def test_report_selects_and_orders_methods(runs_dir, tmp_path):
