@@ -329,7 +329,7 @@ def report(
             "stability",
             stability,
             False,
-            "Training stability (mean % decrease between evaluations; lower is better)",
+            "Training stability (mean % decrease over the evaluations that fell; lower is better)",
         ),
         ("robustness", final, True, "Final robustness (mean return over the grid; higher is better)"),
         ("worst_case", worst_case, True, "Return against the worst-case adversary (higher is better)"),
