@@ -12,6 +12,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("runs_dir", type=Path, help="runs_dir/<task>/<method>/seed_<n>/robustness.npz, ...")
     parser.add_argument("-o", "--out-dir", type=Path, default=None, help="default: RUNS_DIR/report")
     parser.add_argument("--methods", nargs="+", default=None, help="methods to show, in this order")
+    parser.add_argument(
+        "--spread",
+        choices=("se", "std"),
+        default="se",
+        help="the tables' ±: standard error over seeds (default, the paper's words) or sample standard "
+        "deviation (what the paper's numbers behave like)",
+    )
     parser.set_defaults(parser=parser)
 
 
@@ -21,7 +28,7 @@ def run_command(args: argparse.Namespace) -> Report:
         args.parser.error(f"RUNS_DIR {args.runs_dir} is not a folder")
     out_dir = args.out_dir or args.runs_dir / "report"
     try:
-        result = report(args.runs_dir, out_dir, methods=args.methods)
+        result = report(args.runs_dir, out_dir, methods=args.methods, spread=args.spread)
     except ValueError as error:  # results of different protocols: say which, without a traceback
         args.parser.exit(2, f"error: {error}\n")
     for note in result.notes:

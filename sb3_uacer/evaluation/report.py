@@ -222,12 +222,18 @@ def _summary_entry(value: MeanSE | None) -> dict[str, float | int | None] | None
     return {**finite, "n": value.n}
 
 
-SPREAD_NOTE = (
-    "Cells: mean ± standard error over seeds, as the paper's tables say. The paper's ± values behave "
-    "like standard deviations instead (e.g. Hopper RARL 14.267 ± 15.725 on returns >= 0, where a standard "
-    "error over 5 seeds cannot exceed the mean): to compare with them, multiply ours by sqrt(n)."
-)
-"""The line under report.md's title that says what the cells' ± is."""
+SPREAD_NOTES = {
+    "se": (
+        "Cells: mean ± standard error over seeds, as the paper's tables say. The paper's ± values behave "
+        "like standard deviations instead (e.g. Hopper RARL 14.267 ± 15.725 on returns >= 0, where a "
+        "standard error over 5 seeds cannot exceed the mean): to compare with them, use --spread std."
+    ),
+    "std": (
+        "Cells: mean ± sample standard deviation over seeds (--spread std), which is what the paper's "
+        "tables' ± values behave like, although they say standard error."
+    ),
+}
+"""The line under report.md's title that says what the cells' ± is, by ``spread``."""
 
 
 def _last_point(record: RobustnessRecord) -> int:
@@ -267,12 +273,17 @@ def report(
     out_dir: str | os.PathLike[str],
     methods: list[str] | None = None,
     title: str | None = None,
+    spread: str = "se",
 ) -> Report:
     """Write every figure and table of ``runs_dir``'s runs to ``out_dir`` (see the module docstring).
 
     :param methods: the methods to show, in this order; None shows every method, sorted by name.
     :param title: the heading of report.md; None: "Robustness report of <runs_dir>"
+    :param spread: the tables' ±: ``"se"`` (standard error over seeds) or ``"std"`` (sample standard
+        deviation); summary.json holds the standard error and n either way
     """
+    if spread not in SPREAD_NOTES:
+        raise ValueError(f"spread must be one of {', '.join(map(repr, SPREAD_NOTES))}, got {spread!r}")
     runs, notes = load_runs(runs_dir)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -339,9 +350,10 @@ def report(
             notes.append(f"no {name} results; no {name} table")
             continue
         columns = [task for task in tasks if any(task in values for values in rows.values())]
-        markdown = markdown_table(rows, higher_is_better=higher, columns=columns)
+        markdown = markdown_table(rows, higher_is_better=higher, columns=columns, spread=spread)
         _write(out_dir / f"{name}.md", markdown, result)
-        _write(out_dir / f"{name}.tex", latex_table(rows, higher_is_better=higher, columns=columns), result)
+        latex = latex_table(rows, higher_is_better=higher, columns=columns, spread=spread)
+        _write(out_dir / f"{name}.tex", latex, result)
         sections.append(f"## {heading}\n\n{markdown}")
 
     summary = {
@@ -365,7 +377,7 @@ def report(
         [
             f"# {title or f'Robustness report of {runs_dir}'}",
             "",
-            SPREAD_NOTE,
+            SPREAD_NOTES[spread],
             "",
             *sections,
             "## Figures",

@@ -1,6 +1,7 @@
 """Markdown and LaTeX results tables in the style of the paper's Tables III and IV.
 
-Rows are methods, columns tasks, cells mean +- standard error over seeds (:class:`MeanSE`). In each
+Rows are methods, columns tasks, cells mean +- standard error over seeds (:class:`MeanSE`), or
++- the sample standard deviation with ``spread="std"`` (``sem * sqrt(n)``). In each
 column the best mean is bold and the second best underlined; "best" is the lowest for the stability
 metric and the highest for returns. Ranks use the means as printed (rounded to ``decimals``), so equal
 printed numbers get equal marks. A missing cell prints a dash; a cell from fewer seeds than the
@@ -19,6 +20,8 @@ from sb3_uacer.evaluation.metrics import MeanSE
 
 Cells = Mapping[str, Mapping[str, MeanSE]]
 Mark = Literal["best", "second"]
+SPREADS = ("se", "std")
+"""What a cell's +- is: the standard error over seeds, or the sample standard deviation."""
 _LATEX_SPECIALS = {c: "\\" + c for c in "&%$#_{}"} | {
     "~": r"\textasciitilde{}",
     "^": r"\textasciicircum{}",
@@ -53,8 +56,8 @@ def _columns(cells: Cells, columns: Sequence[str] | None) -> list[str]:
     return list(dict.fromkeys(column for values in cells.values() for column in values))
 
 
-def _cell_text(value: MeanSE, decimals: int, latex: bool, full_n: int) -> str:
-    """``mean ± sem``, or the mean alone where there is no standard error (one seed, an infinite mean);
+def _cell_text(value: MeanSE, decimals: int, latex: bool, full_n: int, spread: str) -> str:
+    """``mean ± spread``, or the mean alone where there is no spread (one seed, an infinite mean);
     with the seed count when it is below ``full_n``, the table's largest."""
     if math.isinf(value.mean):
         mean = ("" if value.mean > 0 else "-") + (r"\infty" if latex else "∞")
@@ -62,11 +65,17 @@ def _cell_text(value: MeanSE, decimals: int, latex: bool, full_n: int) -> str:
         mean = f"{value.mean:.{decimals}f}"
     no_sem = value.n == 1 or math.isnan(value.sem)
     fewer = value.n == 1 or value.n < full_n
+    width = value.sem * math.sqrt(value.n) if spread == "std" else value.sem
     if latex:
-        text = f"${mean}$" if no_sem else f"${mean}\\pm{value.sem:.{decimals}f}$"
+        text = f"${mean}$" if no_sem else f"${mean}\\pm{width:.{decimals}f}$"
         return text + (f" ($n={value.n}$)" if fewer else "")
-    text = mean if no_sem else f"{mean} ± {value.sem:.{decimals}f}"
+    text = mean if no_sem else f"{mean} ± {width:.{decimals}f}"
     return text + (f" (n={value.n})" if fewer else "")
+
+
+def _check_spread(spread: str) -> None:
+    if spread not in SPREADS:
+        raise ValueError(f"spread must be one of {', '.join(map(repr, SPREADS))}, got {spread!r}")
 
 
 def _full_n(cells: Cells) -> int:
@@ -81,8 +90,10 @@ def markdown_table(
     columns: Sequence[str] | None = None,
     decimals: int = 3,
     row_header: str = "Method",
+    spread: str = "se",
 ) -> str:
     """A GitHub Markdown table; the second best is underlined with ``<u>``, which GitHub renders."""
+    _check_spread(spread)
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
     full_n = _full_n(cells)
@@ -90,7 +101,7 @@ def markdown_table(
     def cell(row: str, column: str) -> str:
         if column not in cells[row]:
             return "—"
-        text = _cell_text(cells[row][column], decimals, latex=False, full_n=full_n)
+        text = _cell_text(cells[row][column], decimals, latex=False, full_n=full_n, spread=spread)
         mark = marks.get((row, column))
         return f"**{text}**" if mark == "best" else f"<u>{text}</u>" if mark == "second" else text
 
@@ -114,8 +125,10 @@ def latex_table(
     columns: Sequence[str] | None = None,
     decimals: int = 3,
     row_header: str = "Method",
+    spread: str = "se",
 ) -> str:
     """A LaTeX ``tabular`` (needs the booktabs package), best in ``\\boldmath``, second ``\\underline``."""
+    _check_spread(spread)
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
     full_n = _full_n(cells)
@@ -123,7 +136,7 @@ def latex_table(
     def cell(row: str, column: str) -> str:
         if column not in cells[row]:
             return "--"
-        text = _cell_text(cells[row][column], decimals, latex=True, full_n=full_n)
+        text = _cell_text(cells[row][column], decimals, latex=True, full_n=full_n, spread=spread)
         mark = marks.get((row, column))
         return (
             f"{{\\boldmath {text}}}"

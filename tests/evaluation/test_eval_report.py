@@ -211,3 +211,22 @@ def test_a_seed_with_a_non_finite_robustness_number_is_left_out_of_the_stability
     assert summary["stability"]["mean"] == 50.0 and summary["stability"]["n"] == 1
     assert summary["final_robustness"]["n"] == 2
     assert any("seed_0: a robustness number is not finite" in note for note in result.notes)
+
+
+def test_spread_std_reports_the_seeds_standard_deviation(runs_dir, tmp_path):
+    out = tmp_path / "out"
+    report(runs_dir, out, spread="std")
+    # UACER's final robustness: seeds 9 and 5, mean 7, sample std 2 sqrt(2)
+    assert "| UACER | — | <u>7.000 ± 2.828</u> |" in (out / "robustness.md").read_text()
+    assert "sample standard deviation" in (out / "report.md").read_text().splitlines()[2]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["Pendulum"]["UACER"]["final_robustness"] == {"mean": 7.0, "sem": 2.0, "n": 2}
+    with pytest.raises(ValueError, match=r"spread must be one of 'se', 'std', got 'var'"):
+        report(runs_dir, out, spread="var")
+
+
+def test_the_command_line_takes_the_spread(runs_dir, tmp_path):
+    from sb3_uacer.report import main
+
+    main([str(runs_dir), "-o", str(tmp_path / "out"), "--spread", "std"])
+    assert "<u>7.000 ± 2.828</u>" in (tmp_path / "out" / "robustness.md").read_text()

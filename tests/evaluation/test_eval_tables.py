@@ -99,3 +99,14 @@ def test_a_cell_from_fewer_seeds_than_the_others_names_its_count():
         "| B | <u>1.000 ± 0.250 (n=3)</u> |",
     ]
     assert r"\underline{$1.000\pm0.250$ ($n=3$)}" in latex_table(cells, higher_is_better=True)
+
+
+def test_spread_std_prints_the_sample_standard_deviation():
+    cells = {"A": {"X": MeanSE(2.0, 0.5, 4)}, "B": {"X": MeanSE(1.0, 0.25, 4)}}
+    assert markdown_table(cells, higher_is_better=True, spread="std").splitlines()[2:] == [
+        "| A | **2.000 ± 1.000** |",  # 0.5 * sqrt(4)
+        "| B | <u>1.000 ± 0.500</u> |",
+    ]
+    assert "{\\boldmath $2.000\\pm1.000$}" in latex_table(cells, higher_is_better=True, spread="std")
+    with pytest.raises(ValueError, match=r"spread must be one of 'se', 'std', got 'var'"):
+        markdown_table(cells, higher_is_better=True, spread="var")
