@@ -3,8 +3,8 @@
 One agent holds a protagonist actor pi_theta and an adversary actor pi_omega that share the critic(s).
 The executed and stored action is ``(1 - delta) a_theta + delta a_omega`` (delta 0.1); the critics
 learn its value as usual. Both actors are optimised with preconditioned SGLD (``PreconditionedSGLD``:
-RMSProp 0.999, eps 1e-8, thermal noise 1e-3 (1 - 5e-5)^t), the critics with Adam. At evaluation
-delta = 0: the protagonist acts alone.
+RMSProp 0.999, eps 1e-8, thermal noise decaying from 1e-3, below), the critics with Adam. At
+evaluation delta = 0: the protagonist acts alone.
 
 The adversary follows the reference ``sac_ld.py`` (AryamanReddi99/quantal-adversarial-rl, the code
 the UACER experiments were built on):
