@@ -81,14 +81,16 @@ def plot_heatmaps(
     stem: str | os.PathLike[str] | None = None,
     *,
     title: str | None = None,
-    cmap: str = "viridis",
+    cmap: str = "coolwarm",
 ) -> Figure:
     """One heat map of the mean return per grid point for each method, all on one colour scale.
 
     The paper's figure "heatmap".
 
-    Rows are ``grid.rows`` (y axis), columns ``grid.columns`` (x axis); each panel's title carries the
-    grid mean, the robustness number.
+    Rows are ``grid.rows`` (y axis, the first value at the top), columns ``grid.columns`` (x axis);
+    each panel's title carries the grid mean, the robustness number. The orientation and the
+    colour map are those of the reference code's ``plot_results.py`` (``gen_heatmap``), so that the
+    maps can be set beside the paper's.
 
     :param grids: method -> array of shape ``grid.shape``.
     """
@@ -103,7 +105,7 @@ def plot_heatmaps(
     figure = Figure(figsize=(_PANEL_INCHES * len(arrays) + 1.0, _PANEL_INCHES + 0.4), layout="constrained")
     panels = figure.subplots(1, len(arrays), squeeze=False)[0]
     for axes, (method, values) in zip(panels, arrays.items(), strict=True):
-        image = axes.imshow(values, origin="lower", aspect="auto", cmap=cmap, norm=norm)
+        image = axes.imshow(values, origin="upper", aspect="auto", cmap=cmap, norm=norm)
         axes.set_xticks(range(grid.shape[1]), _tick_labels(grid.column_values), rotation=90)
         axes.set_yticks(range(grid.shape[0]), _tick_labels(grid.row_values))
         axes.set(xlabel=grid.columns, ylabel=grid.rows, title=f"{method}\nmean {np.nanmean(values):.1f}")

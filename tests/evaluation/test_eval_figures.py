@@ -32,6 +32,7 @@ def test_heatmaps_share_one_colour_scale_and_carry_parameter_names(tmp_path):
         (image,) = axes.images
         assert (image.norm.vmin, image.norm.vmax) == (-10.0, 5.0)  # the range of both grids together
         np.testing.assert_array_equal(image.get_array(), values)  # rows of the grid are rows of the image
+        assert axes.yaxis_inverted() and image.get_cmap().name == "coolwarm"  # the reference's look
         assert axes.get_xlabel() == "friction" and axes.get_ylabel() == "mass:torso"
         assert [label.get_text() for label in axes.get_xticklabels()] == ["0.1", "0.7"]
         assert [label.get_text() for label in axes.get_yticklabels()] == ["5", "10", "15"]
