@@ -41,11 +41,14 @@ The mix is the reference's in the env's units: ``(1 - delta) a_theta + delta F t
 ``a_theta`` the protagonist's action in its action space, so on a protagonist action space other than
 [-1, 1] the adversary's share is still delta F, not delta F times the half-range.
 
-Deliberate differences from the reference, where its choice is an accident of its code or SB3's
-order: it updates both actors (and their temperatures, from a fresh sample after the protagonist's
-step) before the critic in each step, so its TD target uses the updated temperature (SB3 updates the
-critic first, and the protagonist's temperature from the sample of its actor loss); and its TD target
-draws the "adversary" action from the protagonist's policy (here from the adversary's).
+Its TD target draws the "adversary" part of the next action from the protagonist's policy too
+(``_next_q``: two protagonist samples mixed, no adversary in the target); ``target_mix="reference"``
+(the default) does the same, ``target_mix="adversary"`` mixes in the adversary's sample instead.
+
+A deliberate difference from the reference, SB3's order: it updates both actors (and their
+temperatures, from a fresh sample after the protagonist's step) before the critic in each step, so
+its TD target uses the updated temperature; SB3 updates the critic first, and the protagonist's
+temperature from the sample of its actor loss.
 """
 
 from __future__ import annotations
@@ -77,6 +80,9 @@ REFERENCE_SGLD_KWARGS: dict[str, float] = {
     "lr_decay": 1e-5,
 }
 """The reference code's SGLD settings (see the module docstring), what ``MixedNELD.policy_kwargs`` gives."""
+
+TARGET_MIXES = ("reference", "adversary")
+"""What the TD target's next action mixes (``MixedNELD``'s ``target_mix``)."""
 
 QFunction = Callable[[th.Tensor, th.Tensor], th.Tensor]
 """``(observations, actions) -> Q`` of shape (batch,), as the agent's actor loss uses it."""
@@ -171,6 +177,7 @@ class MixedNEActor(Actor):
         self.register_buffer("_action_half", (high - low) / 2, persistent=False)
         self.register_buffer("_center_over_half", (high + low) / (high - low), persistent=False)
         self.adversary_active = False
+        self.target_mix = "reference"
         self.q_function: QFunction | None = None
         self.batch_observations: PyTorchObs | None = None
         self._optimizer: SequentialActorsOptimizer | None = None
@@ -207,13 +214,18 @@ class MixedNEActor(Actor):
         """The mixed action (the adversary's part fixed: this is the protagonist's update) and log pi_theta.
 
         A call with gradients enabled is the actor-loss batch of SAC's gradient step: its
-        observations are kept for the adversary's update that follows the protagonist's step.
+        observations are kept for the adversary's update that follows the protagonist's step. A call
+        without is the TD target's next action: with ``target_mix="reference"`` the mix of two
+        protagonist samples, as the reference's ``_next_q``.
         """
         action, log_prob = super().action_log_prob(obs)
         if not self.adversary_active:
             return action, log_prob
         if th.is_grad_enabled():
             self.batch_observations = obs
+        elif self.target_mix == "reference":
+            second, _ = super().action_log_prob(obs)
+            return (1.0 - self.delta) * action + self.delta * second, log_prob
         return self._mix(action, self.adversary(obs).detach()), log_prob
 
     def adversary_loss(self, obs: PyTorchObs, q_function: QFunction) -> tuple[th.Tensor, th.Tensor]:
@@ -276,12 +288,16 @@ class MixedNELD(AdversarialMethod):
     :param delta: the adversary's influence (paper 0.1); overrides the actor's own value
     :param adversary_bound: the bound F of the adversary's actions; ``None``: the task's adversary
         force limit (``max_force``), as the reference ``sac_ld.py`` bounds it by the force adversary's
+    :param target_mix: the TD target's next action: ``"reference"`` (two protagonist samples mixed, as
+        ``sac_ld.py``'s ``_next_q``) or ``"adversary"`` (the protagonist's and the adversary's samples)
     """
 
     name = "mixedne-ld"
     needs_adversary = False
 
-    def __init__(self, delta: float = 0.1, adversary_bound: float | None = None) -> None:
+    def __init__(
+        self, delta: float = 0.1, adversary_bound: float | None = None, target_mix: str = "reference"
+    ) -> None:
         if not 0.0 <= delta <= 1.0:
             raise ValueError(f"delta (the adversary's influence) must lie in [0, 1], got {delta}")
         if adversary_bound is not None and not (
@@ -292,8 +308,13 @@ class MixedNELD(AdversarialMethod):
             raise ValueError(
                 f"adversary_bound must be None (the task's max_force) or a finite number >= 0, got {adversary_bound!r}"
             )
+        if target_mix not in TARGET_MIXES:
+            raise ValueError(
+                f"target_mix must be one of {', '.join(map(repr, TARGET_MIXES))}, got {target_mix!r}"
+            )
         self.delta = delta
         self.adversary_bound = adversary_bound
+        self.target_mix = target_mix
 
     @classmethod
     def policy_kwargs(cls, agent: AgentName) -> dict[str, Any]:
@@ -315,6 +336,7 @@ class MixedNELD(AdversarialMethod):
                 f"got an actor of type {type(actor).__name__}"
             )
         actor.delta = self.delta
+        actor.target_mix = self.target_mix
         bound = self.adversary_bound
         actor.adversary_bound = float(
             trainer.protagonist_view.shared_env.max_force if bound is None else bound
@@ -341,11 +363,12 @@ class MixedNELD(AdversarialMethod):
         trainer.protagonist.logger.record("train/adversary_ent_coef", actor.adversary_ent_coef)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"delta": self.delta, "adversary_bound": self.adversary_bound}
+        return {"delta": self.delta, "adversary_bound": self.adversary_bound, "target_mix": self.target_mix}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.delta = state["delta"]
         self.adversary_bound = state["adversary_bound"]
+        self.target_mix = state.get("target_mix", "adversary")  # checkpoints from before the option
 
 
 METHODS[MixedNELD.name] = MixedNELD

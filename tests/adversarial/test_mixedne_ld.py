@@ -247,3 +247,37 @@ def test_mixedne_ld_sets_delta_and_rejects_plain_agents() -> None:
             policy_kwargs=dict(POLICY, actor_kwargs=dict(delta=-0.1)),
         )
     assert isinstance(agent().actor, MixedNEActor)
+
+
+@pytest.mark.parametrize("target_mix", ["reference", "adversary"])
+def test_the_td_targets_next_action_mixes_as_the_reference_does(target_mix: str) -> None:
+    """sac_ld.py's _next_q mixes two samples of the protagonist's policy ("reference", the default);
+    "adversary" mixes in the adversary's sample. The log-probability is the protagonist's first sample's."""
+    model = agent()
+    trainer = AdversarialTrainer(
+        model, None, method="mixedne-ld", method_kwargs=dict(target_mix=target_mix), n_iterations=1
+    )
+    trainer.method.setup(trainer)
+    actor = model.actor
+    actor.adversary_active = True
+    obs = th.randn(16, 3, generator=th.Generator().manual_seed(2))
+    with th.no_grad():
+        th.manual_seed(5)
+        action, log_prob = actor.action_log_prob(obs)
+        th.manual_seed(5)
+        a_1, log_pi_1 = sample(actor, obs)
+        second, _ = sample(actor if target_mix == "reference" else actor.adversary, obs)
+    share = 0.1 * second if target_mix == "reference" else 0.1 * 0.5 / 2.0 * second  # F = 0.5 of 2
+    th.testing.assert_close(action, 0.9 * a_1 + share)
+    th.testing.assert_close(log_prob, log_pi_1)
+    assert actor.batch_observations is None  # the target's batch is not the actor loss's
+
+
+def test_target_mix_is_part_of_the_method_state_and_is_checked() -> None:
+    assert MixedNELD().target_mix == "reference"
+    assert MixedNELD(target_mix="adversary").state_dict()["target_mix"] == "adversary"
+    method = MixedNELD()
+    method.load_state_dict({"delta": 0.1, "adversary_bound": None})  # a checkpoint from before
+    assert method.target_mix == "adversary"  # what it ran
+    with pytest.raises(ValueError, match=r"target_mix must be one of 'reference', 'adversary', got 'both'"):
+        MixedNELD(target_mix="both")

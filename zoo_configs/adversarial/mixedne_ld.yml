@@ -15,7 +15,9 @@
 #   noise: 1.0e-3, noise_decay: 5.0e-5} (sb3_uacer.adversarial.mixedne_ld.PAPER_SGLD_KWARGS);
 # - the adversary actor: actions bounded by the task's adversary force limit and mixed in the env's
 #   units, its own learned entropy temperature (initial 0.005, own Adam), loss alpha_adv log pi_adv + Q,
-#   updated after the protagonist on fresh action samples.
+#   updated after the protagonist on fresh action samples;
+# - the TD target's next action mixes two samples of the protagonist's policy, as sac_ld.py's _next_q
+#   (method_kwargs.target_mix: reference, the default; adversary mixes in the adversary's sample).
 #
 # One entry per task (sb3_uacer.envs.TASKS). Values: the paper's table "Algorithm hyperparameters"
 # (QARL's shared settings) and QARL's code (docs/reference.rst section 2): 200 iterations x 5 episodes per
