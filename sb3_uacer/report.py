@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_uacer.evaluation.report import Report, report
+from sb3_uacer.evaluation.tables import SPREADS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,7 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods", nargs="+", default=None, help="methods to show, in this order")
     parser.add_argument(
         "--spread",
-        choices=("se", "std"),
+        choices=SPREADS,
         default="se",
         help="the tables' ±: standard error over seeds (default, the paper's words) or sample standard "
         "deviation (what the paper's numbers behave like)",

@@ -43,6 +43,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
+from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
     from sb3_uacer.adversarial.trainer import AdversarialTrainer
@@ -95,7 +96,7 @@ class MASAdversary:
         self.learning_rate = learning_rate
         self.max_steps = max_steps
         self.tolerance = tolerance
-        self.density = _check_density(density)
+        self.density = check_choice("density", density, DENSITIES)
 
     def perturb(
         self, observation: np.ndarray, action: np.ndarray, radius: float
@@ -302,7 +303,7 @@ class CAT(PlainSAC):
         self.max_steps = max_steps
         self.tolerance = tolerance
         self.curriculum = (start, end)
-        self.density = _check_density(density)
+        self.density = check_choice("density", density, DENSITIES)
         self._adversary: MASAdversary | None = None
         self._full_radius: float | None = radius
 
@@ -381,13 +382,7 @@ class CAT(PlainSAC):
         start, end = state["curriculum"]
         self.curriculum = (start, end)
         # checkpoints written before the option ran the squashed density
-        self.density = _check_density(state.get("density", "squashed"))
-
-
-def _check_density(density: Any) -> str:
-    if density not in DENSITIES:
-        raise ValueError(f"density must be one of {', '.join(map(repr, DENSITIES))}, got {density!r}")
-    return density
+        self.density = check_choice("density", state.get("density", "squashed"), DENSITIES)
 
 
 def _is_number(value: Any) -> bool:

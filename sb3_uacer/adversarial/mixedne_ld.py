@@ -64,6 +64,7 @@ from stable_baselines3.sac.policies import Actor
 
 from sb3_uacer.adversarial.methods import METHODS, AdversarialMethod, AgentName, Phase
 from sb3_uacer.adversarial.sgld import PreconditionedSGLD
+from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -308,13 +309,9 @@ class MixedNELD(AdversarialMethod):
             raise ValueError(
                 f"adversary_bound must be None (the task's max_force) or a finite number >= 0, got {adversary_bound!r}"
             )
-        if target_mix not in TARGET_MIXES:
-            raise ValueError(
-                f"target_mix must be one of {', '.join(map(repr, TARGET_MIXES))}, got {target_mix!r}"
-            )
         self.delta = delta
         self.adversary_bound = adversary_bound
-        self.target_mix = target_mix
+        self.target_mix = check_choice("target_mix", target_mix, TARGET_MIXES)
 
     @classmethod
     def policy_kwargs(cls, agent: AgentName) -> dict[str, Any]:

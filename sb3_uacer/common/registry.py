@@ -8,6 +8,13 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
+def check_choice(what: str, value: Any, allowed: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``allowed``; else a ValueError naming it and what is allowed."""
+    if value not in allowed:
+        raise ValueError(f"{what} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    return value
+
+
 def resolve(
     value: str | T, base: type[T], registry: Mapping[str, Callable[..., T]], what: str, **kwargs: Any
 ) -> T:

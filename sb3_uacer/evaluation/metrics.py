@@ -15,6 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
 
+from sb3_uacer.common.registry import check_choice
+
 STABILITY_PAIRS = ("decreases", "all")
 """Which consecutive pairs :func:`training_stability` averages over."""
 
@@ -38,8 +40,7 @@ def training_stability(robustness: ArrayLike, pairs: str = "decreases") -> float
     :raises ValueError: with fewer than two values (no pair), a value that is not finite, or another
         ``pairs``.
     """
-    if pairs not in STABILITY_PAIRS:
-        raise ValueError(f"pairs must be one of {', '.join(map(repr, STABILITY_PAIRS))}, got {pairs!r}")
+    check_choice("pairs", pairs, STABILITY_PAIRS)
     values = np.asarray(robustness, dtype=np.float64)
     if values.ndim != 1 or values.size < 2:
         raise ValueError(

@@ -44,9 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from sb3_uacer.common.registry import check_choice
 from sb3_uacer.evaluation.metrics import MeanSE, mean_se, training_stability
 from sb3_uacer.evaluation.robustness import RobustnessRecord, load_robustness_record
-from sb3_uacer.evaluation.tables import Cells, latex_table, markdown_table
+from sb3_uacer.evaluation.tables import SPREADS, Cells, latex_table, markdown_table
 
 RECORD_FILE = "robustness.npz"
 WORST_CASE_FILE = "worst_case.json"
@@ -282,8 +283,7 @@ def report(
     :param spread: the tables' ±: ``"se"`` (standard error over seeds) or ``"std"`` (sample standard
         deviation); summary.json holds the standard error and n either way
     """
-    if spread not in SPREAD_NOTES:
-        raise ValueError(f"spread must be one of {', '.join(map(repr, SPREAD_NOTES))}, got {spread!r}")
+    check_choice("spread", spread, SPREADS)  # before anything is written
     runs, notes = load_runs(runs_dir)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

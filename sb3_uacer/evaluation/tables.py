@@ -16,6 +16,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Literal
 
+from sb3_uacer.common.registry import check_choice
 from sb3_uacer.evaluation.metrics import MeanSE
 
 Cells = Mapping[str, Mapping[str, MeanSE]]
@@ -73,11 +74,6 @@ def _cell_text(value: MeanSE, decimals: int, latex: bool, full_n: int, spread: s
     return text + (f" (n={value.n})" if fewer else "")
 
 
-def _check_spread(spread: str) -> None:
-    if spread not in SPREADS:
-        raise ValueError(f"spread must be one of {', '.join(map(repr, SPREADS))}, got {spread!r}")
-
-
 def _full_n(cells: Cells) -> int:
     """The most seeds behind any cell of the table."""
     return max((value.n for values in cells.values() for value in values.values()), default=0)
@@ -93,7 +89,7 @@ def markdown_table(
     spread: str = "se",
 ) -> str:
     """A GitHub Markdown table; the second best is underlined with ``<u>``, which GitHub renders."""
-    _check_spread(spread)
+    check_choice("spread", spread, SPREADS)
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
     full_n = _full_n(cells)
@@ -128,7 +124,7 @@ def latex_table(
     spread: str = "se",
 ) -> str:
     """A LaTeX ``tabular`` (needs the booktabs package), best in ``\\boldmath``, second ``\\underline``."""
-    _check_spread(spread)
+    check_choice("spread", spread, SPREADS)
     columns = _columns(cells, columns)
     marks = rank_marks(cells, columns, higher_is_better, decimals)
     full_n = _full_n(cells)
