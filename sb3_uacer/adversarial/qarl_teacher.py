@@ -261,7 +261,7 @@ class QARLTemperatureTeacher:
         k_new = float(np.ravel(result.x)[0])
         if not (np.isfinite(k_new) and k_new > 0.0):
             return self._outcome("optimizer_failed", k_old, mean_return, mean_return)
-        if not result.get("success", False):
+        if not result.success:
             acceptable = (
                 (not use_bounds or k_new >= MIN_CONCENTRATION)
                 and gamma_kl(k_new, k_old) <= self.max_kl
