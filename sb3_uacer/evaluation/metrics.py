@@ -2,8 +2,7 @@
 
 Tables report mean +- standard error over seeds; curves show the mean with a Student-t 95% confidence
 band, the paper's shaded regions, built as the reference code's plotting builds it. Missing values (a
-seed that stopped early, a seed without a file)
-are NaN and are left out of every statistic.
+seed that stopped early, a seed without a file) are NaN and are left out of every statistic.
 """
 
 from __future__ import annotations
