@@ -276,17 +276,22 @@ def changed_settings(saved: dict[str, Any], config: dict[str, Any]) -> list[str]
     """What ``config`` changes of a run's ``saved`` config (its ``config.json``), as ``key: old -> new``.
 
     A key the saved config lacks counts only if its value is not the default (older versions did not
-    write every default); ``RESUMABLE_CHANGES`` and ``source`` (the path the config was named by) are
-    left out.
+    write every default), or, for a method option added since, not the value such runs used (the
+    method's ``legacy_kwargs``); ``RESUMABLE_CHANGES`` and ``source`` (the path the config was named
+    by) are left out.
     """
     old, new = _flat(saved), _flat(json.loads(json.dumps(config, default=str)))
     defaults = _flat(json.loads(json.dumps(DEFAULTS)))
+    method = METHODS.get(saved.get("method", ""))
+    legacy = {
+        f"method_kwargs.{key}": value for key, value in (method.legacy_kwargs if method else {}).items()
+    }
     changes = []
     for key in sorted(old.keys() | new.keys()):
         if key.split(".")[0] in (*RESUMABLE_CHANGES, "source"):
             continue
-        before, after = old.get(key, "(not set)"), new.get(key, "(not set)")
-        if before != after and not (key not in old and after == defaults.get(key)):
+        before, after = old.get(key, legacy.get(key, "(not set)")), new.get(key, "(not set)")
+        if before != after and not (key not in old and key not in legacy and after == defaults.get(key)):
             changes.append(f"{key}: {before!r} -> {after!r}")
     return changes
 
@@ -439,8 +444,8 @@ def train(
         if changes:
             raise ConfigError(
                 f"--resume: {config['source']} differs from the run's own config ({saved}): "
-                f"{'; '.join(changes)}. Resume with the run's settings (only "
-                f"{', '.join(RESUMABLE_CHANGES)} may change), or start another --seed"
+                f"{'; '.join(changes)}. Resume with the run's settings (--params key:value sets one; "
+                f"only {', '.join(RESUMABLE_CHANGES)} may change), or start another --seed"
             )
         trainer = AdversarialTrainer.load(checkpoint, env=task_env(task, config), device=device, **options)
         trainer.n_iterations = config["n_iterations"]

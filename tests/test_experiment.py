@@ -106,7 +106,7 @@ def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Pa
         experiment.ConfigError,
         match=r"--resume: .*sac.yml \[Pendulum\] differs from the run's own config \(.*config.json\): "
         r"env_kwargs.horizon: 30 -> 40; protagonist.learning_rate: 0.001 -> 0.5\. Resume with the run's "
-        r"settings \(only n_iterations, checkpoint_every may change\)",
+        r"settings \(--params key:value sets one; only n_iterations, checkpoint_every may change\)",
     ):
         experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=changed, resume=True)
     assert {name: (run / name).read_text() for name in written} == written
@@ -130,6 +130,52 @@ def test_changed_settings_leave_out_the_budget_and_the_defaults_older_runs_did_n
         "protagonist.gamma: 0.9 -> '(not set)'",
         "protagonist.policy_kwargs.n_critics: 5 -> 3",
         "seed: '(not set)' -> 1",
+    ]
+
+
+def test_a_run_from_before_an_option_resumes_with_the_value_it_ran_with(tmp_path: Path) -> None:
+    config = "zoo_configs/adversarial/cat_uacer.yml"
+    params = [*TINY, "episodes_per_agent:1"]
+    experiment.train(
+        config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=params, progress_bar=False
+    )
+    run = tmp_path / "Pendulum" / "cat_uacer" / "seed_0"
+    # what a version before CAT's density option wrote: no density in config.json or the checkpoint
+    meta = json.loads((run / "config.json").read_text())
+    assert meta["config"]["method_kwargs"].pop("density") == "reference"
+    (run / "config.json").write_text(json.dumps(meta))
+    checkpoint = run / "checkpoint" / (run / "checkpoint" / "LATEST").read_text().strip() / "trainer.json"
+    state = json.loads(checkpoint.read_text())
+    del state["method_state"]["density"]
+    checkpoint.write_text(json.dumps(state))
+    with pytest.raises(experiment.ConfigError, match=r"method_kwargs.density: 'squashed' -> 'reference'\."):
+        experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=params, resume=True)
+    trainer, _ = experiment.train(
+        config,
+        "Pendulum",
+        n_iterations=2,
+        log_folder=tmp_path,
+        params=[*params, "method_kwargs.density:squashed"],
+        resume=True,
+        progress_bar=False,
+    )
+    assert trainer.iteration == 2
+    assert trainer.method.density == "squashed"
+    assert json.loads((run / "config.json").read_text())["config"]["method_kwargs"]["density"] == "squashed"
+
+
+def test_changed_settings_take_a_missing_method_option_as_the_value_older_runs_used() -> None:
+    saved = {"method": "mixedne-ld", "method_kwargs": {"delta": 0.1}}
+    assert experiment.changed_settings(saved, {**saved, "method_kwargs": {"delta": 0.1}}) == []
+    reference = {**saved, "method_kwargs": {"delta": 0.1, "target_mix": "reference"}}
+    assert experiment.changed_settings(saved, reference) == [
+        "method_kwargs.target_mix: 'adversary' -> 'reference'"
+    ]
+    adversary = {**saved, "method_kwargs": {"delta": 0.1, "target_mix": "adversary"}}
+    assert experiment.changed_settings(saved, adversary) == []
+    assert experiment.changed_settings({**saved, "method": "rarl"}, reference) == [
+        "method: 'rarl' -> 'mixedne-ld'",
+        "method_kwargs.target_mix: '(not set)' -> 'reference'",
     ]
 
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -273,6 +273,7 @@ class CAT(PlainSAC):
     """
 
     name = "cat"
+    legacy_kwargs: ClassVar[dict[str, Any]] = {"density": "squashed"}
 
     def __init__(
         self,
@@ -381,8 +382,7 @@ class CAT(PlainSAC):
         self.tolerance = state["tolerance"]
         start, end = state["curriculum"]
         self.curriculum = (start, end)
-        # checkpoints written before the option ran the squashed density
-        self.density = check_choice("density", state.get("density", "squashed"), DENSITIES)
+        self.density = check_choice("density", state.get("density", self.legacy_kwargs["density"]), DENSITIES)
 
 
 def _is_number(value: Any) -> bool:

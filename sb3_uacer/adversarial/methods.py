@@ -35,6 +35,9 @@ class AdversarialMethod(ABC):
     name: ClassVar[str]
     needs_adversary: ClassVar[bool] = True
     """Whether the method trains a learned adversary (the trainer checks that one is given)."""
+    legacy_kwargs: ClassVar[dict[str, Any]] = {}
+    """Options added after runs were made, with the value those runs used: what a checkpoint or a
+    run's ``config.json`` that lacks the key ran with (so that such a run can still be resumed)."""
 
     @abstractmethod
     def phases(self, trainer: AdversarialTrainer, iteration: int) -> list[Phase]:

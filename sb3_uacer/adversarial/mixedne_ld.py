@@ -56,7 +56,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch as th
 from stable_baselines3.common.type_aliases import PyTorchObs
@@ -295,6 +295,7 @@ class MixedNELD(AdversarialMethod):
 
     name = "mixedne-ld"
     needs_adversary = False
+    legacy_kwargs: ClassVar[dict[str, Any]] = {"target_mix": "adversary"}
 
     def __init__(
         self, delta: float = 0.1, adversary_bound: float | None = None, target_mix: str = "reference"
@@ -365,7 +366,7 @@ class MixedNELD(AdversarialMethod):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.delta = state["delta"]
         self.adversary_bound = state["adversary_bound"]
-        self.target_mix = state.get("target_mix", "adversary")  # checkpoints from before the option
+        self.target_mix = state.get("target_mix", self.legacy_kwargs["target_mix"])
 
 
 METHODS[MixedNELD.name] = MixedNELD
