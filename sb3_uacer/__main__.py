@@ -22,7 +22,7 @@ import yaml
 from sb3_uacer import experiment, report, sweep, video
 from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.envs import TASKS
-from sb3_uacer.evaluation import worst_case
+from sb3_uacer.evaluation import RobustnessEvalCallback, worst_case
 
 Command = Callable[[argparse.Namespace], int]
 """A command: its parsed arguments to its exit status."""
@@ -97,7 +97,9 @@ def quickstart(args: argparse.Namespace) -> Path:
     trainer, _ = experiment.train(config, "Pendulum", args.seed, args.n_iterations, runs, args.device)
     minutes = (time.perf_counter() - start) / 60
     written = report.main([str(runs), "-o", str(args.out / "report")])
-    record = trainer.callbacks[0].record
+    robustness = trainer.callbacks[0]
+    assert isinstance(robustness, RobustnessEvalCallback)  # the first of experiment.train's callbacks
+    record = robustness.record
     print(
         f"UACER on QARL, Pendulum, {trainer.iteration} iterations in {minutes:.1f} min: robustness "
         f"(mean return over the {record.returns.shape[1]}x{record.returns.shape[2]} mass x length grid) "

@@ -29,7 +29,7 @@ import json
 import re
 import shlex
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +37,7 @@ import yaml
 from stable_baselines3 import SAC
 
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
-from sb3_uacer.adversarial.methods import AgentName
+from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.config_files import find_config
@@ -54,7 +54,7 @@ from sb3_uacer.envs.temperature import TemperatureEnv
 from sb3_uacer.evaluation import RobustnessEvalCallback
 from sb3_uacer.uacer_sac import UACERSAC
 
-ALGOS: dict[str, type] = {"uacer_sac": UACERSAC, "sac": SAC}
+ALGOS: dict[str, type[SAC]] = {"uacer_sac": UACERSAC, "sac": SAC}
 KEYS: dict[str, type | tuple[type, ...]] = {
     "method": str,
     "method_kwargs": dict,
@@ -187,7 +187,7 @@ def task_name(name: str) -> str:
     return folded.get(name.replace("-", "").replace("_", "").lower(), name)
 
 
-def load_config(path: str | Path, task: str, params: list[str] = ()) -> dict[str, Any]:
+def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict[str, Any]:
     """The entry of ``task`` in ``path`` with defaults filled in and ``params`` applied, checked.
 
     ``path`` is a file, or one of the shipped configs (``zoo_configs/...``, see ``sb3_uacer.config_files``).
@@ -316,7 +316,7 @@ def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
 
 
 def agent_policy(
-    algo: type, method: type[AdversarialMethod], agent: AgentName, settings: dict[str, Any]
+    algo: type, method: HasPolicyKwargs, agent: AgentName, settings: dict[str, Any]
 ) -> tuple[str | type, dict[str, Any]]:
     """The policy and keyword arguments of ``agent``: its settings plus what ``method`` needs of its policy.
 
@@ -423,7 +423,7 @@ def train(
     n_iterations: int | None = None,
     log_folder: str | Path = "logs",
     device: str = "auto",
-    params: list[str] = (),
+    params: Sequence[str] = (),
     resume: bool = False,
     progress_bar: bool = True,
 ) -> tuple[AdversarialTrainer, Path]:
@@ -435,7 +435,7 @@ def train(
     folder = run_folder(log_folder, task, config, seed)
     checkpoint = folder / "checkpoint"
     callbacks = _callbacks(task, config, folder)
-    options = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
+    options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
     if resume:
         if not (checkpoint / "LATEST").is_file():
             raise ConfigError(f"--resume: no checkpoint in {checkpoint}")

@@ -241,10 +241,10 @@ def load_study(path: str | Path) -> Study:
             raise StudyError(f"{path}: {key} must be >= 1, got {document[key]}")
 
     configs = [find_config(config).absolute() for config in _items(path, "configs", document["configs"], str)]
-    for config in configs:
-        if not config.is_file():
+    for config_file in configs:
+        if not config_file.is_file():
             raise StudyError(
-                f"{path}: configs: {config} does not exist (relative paths are relative to the "
+                f"{path}: configs: {config_file} does not exist (relative paths are relative to the "
                 f"current folder, {Path.cwd()})"
             )
     tasks = [_task(path, "tasks", name) for name in _items(path, "tasks", document["tasks"], str)]
@@ -470,13 +470,16 @@ def run_local(
             while pending and len(active) < workers:
                 run = pending.pop()
                 receiver, sender = context.Pipe(duplex=False)
-                process = context.Process(target=worker, args=(run, threads, sender), name=run.name)
+                process: multiprocessing.process.BaseProcess = context.Process(
+                    target=worker, args=(run, threads, sender), name=run.name
+                )
                 with _environment(thread_variables(threads)):
                     process.start()
                 sender.close()
                 active[process.sentinel] = (process, receiver, run)
                 progress.started(run)
             for sentinel in wait(list(active)):
+                assert isinstance(sentinel, int)  # wait() gives back ready ones of the sentinels it got
                 process, receiver, run = active.pop(sentinel)
                 process.join()
                 try:
@@ -590,10 +593,11 @@ def run_sweep(
     finally:
         progress.close()
     for run in todo:
-        if outcomes[run] is None:
+        error = outcomes[run]
+        if error is None:
             result.done.append(run)
         else:
-            result.failed[run] = outcomes[run]
+            result.failed[run] = error
     finished = [run for run in study.runs if run not in result.failed]
     if finished:
         result.report = write_report(study, finished)

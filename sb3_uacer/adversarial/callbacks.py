@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.common.replay_checkpoint import check_supported
 
@@ -29,6 +30,8 @@ class PhaseCallback(BaseCallback):
     ``set_training_progress`` it re-pins ``_current_progress_remaining`` at the end of each rollout,
     which is what SB3's ``train()`` reads for its learning-rate schedules.
     """
+
+    model: OffPolicyAlgorithm  # it stores transitions the way SB3's off-policy models do
 
     def __init__(self, n_episodes: int, progress: float | None, task_gamma: float | None = None) -> None:
         super().__init__()
@@ -53,7 +56,7 @@ class PhaseCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         dones, infos = self.locals["dones"], self.locals["infos"]
-        if self._discounted is None:
+        if self._discounted is None or self._discount is None:  # both are set together
             self._discounted, self._discount = np.zeros(len(dones)), np.ones(len(dones))
         self._discounted += self._discount * np.array([info["task_reward"] for info in infos])
         self._discount *= self.model.gamma if self.task_gamma is None else self.task_gamma
@@ -66,6 +69,7 @@ class PhaseCallback(BaseCallback):
         if len(self.episode_returns) < self.n_episodes:
             return True
         model = self.model
+        assert model.replay_buffer is not None  # inside learn(), the model is set up
         model._update_info_buffer(infos, dones)
         model._store_transition(
             model.replay_buffer,

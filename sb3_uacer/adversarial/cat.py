@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.distributions import DiagGaussianDistribution, StateDependentNoiseDistribution
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
@@ -157,19 +157,23 @@ class MASAdversary:
 
         return squashed_step
 
-    def _distribution(self, observation: np.ndarray) -> Distribution:
+    def _distribution(
+        self, observation: np.ndarray
+    ) -> DiagGaussianDistribution | StateDependentNoiseDistribution:
         """The actor's action distribution at ``observation``, detached from its parameters.
 
         A copy: the actor's own distribution object is the one its next forward pass fills in.
         """
-        actor = self.policy.actor
+        actor: Any = self.policy.actor  # any actor with SB3's get_action_dist_params (CAT.setup checks)
         obs, _ = self.policy.obs_to_tensor(observation)
         with th.no_grad():
             mean, log_std, kwargs = actor.get_action_dist_params(obs)
         return copy.copy(actor.action_dist).proba_distribution(mean, log_std, **kwargs)
 
 
-def component_log_density(distribution: Distribution, action: th.Tensor) -> th.Tensor:
+def component_log_density(
+    distribution: DiagGaussianDistribution | StateDependentNoiseDistribution, action: th.Tensor
+) -> th.Tensor:
     """``log p_i(a_i | s)`` per component of a tanh-squashed diagonal Gaussian, shape (batch, d).
 
     ``log N(atanh a_i; mu_i, sigma_i) - log(1 - a_i^2)``: SB3's ``log_prob`` before its sum over the
@@ -220,7 +224,7 @@ class MASActionEnv(VecEnvWrapper):
                 )
             policy = self.adversary.policy
             sampled = policy.scale_action(actions)
-            perturbed, steps = self.adversary.perturb(self._observation, sampled, self.radius)
+            perturbed, steps = self.adversary.perturb(self._observation, sampled, self.radius)  # type: ignore[arg-type]  # SB3's VecEnvObs is wider than the observations its policies take (its evaluate_policy ignores the same)
             actions = policy.unscale_action(perturbed)
             self.executed_actions, self.executed_buffer_actions = actions, perturbed
             self.n_perturbed += len(steps)
@@ -346,7 +350,9 @@ class CAT(PlainSAC):
         assert self._adversary is not None, "setup() comes first"
         model = trainer.protagonist
         radius = self.radius_at(iteration, trainer.n_iterations)
-        model.set_env(MASActionEnv(model.get_env(), self._adversary, radius), force_reset=False)
+        env = model.get_env()
+        assert env is not None, "the trainer checked the protagonist's env"
+        model.set_env(MASActionEnv(env, self._adversary, radius), force_reset=False)
 
     def on_phase_end(
         self,

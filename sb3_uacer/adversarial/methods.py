@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -27,6 +27,13 @@ class Phase:
 
     agent: AgentName
     n_episodes: int
+
+
+class HasPolicyKwargs(Protocol):
+    """A method class (the abstract ``AdversarialMethod`` too, for no extra arguments) or instance, where
+    only its ``policy_kwargs`` are needed."""
+
+    def policy_kwargs(self, agent: AgentName) -> dict[str, Any]: ...
 
 
 class AdversarialMethod(ABC):

@@ -85,7 +85,7 @@ REFERENCE_SGLD_KWARGS: dict[str, float] = {
 TARGET_MIXES = ("reference", "adversary")
 """What the TD target's next action mixes (``MixedNELD``'s ``target_mix``)."""
 
-QFunction = Callable[[th.Tensor, th.Tensor], th.Tensor]
+QFunction = Callable[[PyTorchObs, th.Tensor], th.Tensor]
 """``(observations, actions) -> Q`` of shape (batch,), as the agent's actor loss uses it."""
 
 
@@ -150,6 +150,9 @@ class MixedNEActor(Actor):
     Other parameters: SB3's SAC ``Actor`` (the adversary gets the same, with its own features extractor).
     """
 
+    _action_half: th.Tensor  # buffers (register_buffer in __init__)
+    _center_over_half: th.Tensor
+
     def __init__(
         self,
         *args: Any,
@@ -183,8 +186,8 @@ class MixedNEActor(Actor):
         self.batch_observations: PyTorchObs | None = None
         self._optimizer: SequentialActorsOptimizer | None = None
 
-    @property
-    def optimizer(self) -> SequentialActorsOptimizer:  # type: ignore[override]
+    @property  # type: ignore[override]  # SB3's BaseModel types it a torch Optimizer; this one wraps one
+    def optimizer(self) -> SequentialActorsOptimizer:
         assert self._optimizer is not None, "the policy sets the actor's optimizer when it is built"
         return self._optimizer
 
@@ -246,6 +249,11 @@ class MixedNEActor(Actor):
                 "it (AdversarialTrainer(..., method='mixedne-ld'))"
             )
         obs, self.batch_observations = self.batch_observations, None
+        if obs is None:
+            raise RuntimeError(
+                "MixedNEActor: no actor-loss batch for the adversary's update; it follows the protagonist's "
+                "step in SequentialActorsOptimizer.step()"
+            )
         loss, log_prob = self.adversary_loss(obs, self.q_function)
         optimizer.inner.zero_grad(set_to_none=True)
         loss.backward()
@@ -263,13 +271,13 @@ def q_function_of(model: OffPolicyAlgorithm) -> QFunction:
     aggregation = getattr(model, "aggregation", None)
     if aggregation is not None:
 
-        def aggregate(obs: th.Tensor, action: th.Tensor) -> th.Tensor:
+        def aggregate(obs: PyTorchObs, action: th.Tensor) -> th.Tensor:
             members = model.critic(obs, action, detach_weights=True)  # type: ignore[attr-defined]
             return aggregation(members, model.training_progress)  # type: ignore[attr-defined]
 
         return aggregate
 
-    def minimum(obs: th.Tensor, action: th.Tensor) -> th.Tensor:
+    def minimum(obs: PyTorchObs, action: th.Tensor) -> th.Tensor:
         return th.cat(model.critic(obs, action), dim=1).min(dim=1).values  # type: ignore[attr-defined]
 
     return minimum
@@ -323,7 +331,7 @@ class MixedNELD(AdversarialMethod):
         }
 
     def _actor(self, trainer: AdversarialTrainer) -> MixedNEActor:
-        return trainer.protagonist.actor  # type: ignore[attr-defined,return-value]
+        return trainer.protagonist.actor  # type: ignore[return-value]
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         actor = getattr(trainer.protagonist, "actor", None)

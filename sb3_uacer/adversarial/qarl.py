@@ -62,6 +62,8 @@ class QARL(RARL):
         self.temperatures: list[float] = []
 
     def setup(self, trainer: AdversarialTrainer) -> None:
+        # QARL needs an adversary, which the trainer checked (with its view) before any hook runs
+        assert trainer.adversary is not None and trainer.adversary_view is not None
         for agent, view in (("protagonist", trainer.protagonist_view), ("adversary", trainer.adversary_view)):
             if not isinstance(view.shared_env, TemperatureEnv):
                 raise ValueError(
@@ -98,6 +100,7 @@ class QARL(RARL):
 
     def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
         view = trainer.protagonist_view if phase.agent == "protagonist" else trainer.adversary_view
+        assert view is not None and isinstance(view.shared_env, TemperatureEnv), "setup() comes first"
         view.shared_env.schedule(self.temperatures)
 
     def on_phase_end(
@@ -108,6 +111,7 @@ class QARL(RARL):
         episode_returns: list[float],
         discounted_returns: list[float],
     ) -> None:
+        assert self.teacher is not None, "setup() comes first"
         for temperature, discounted_return in zip(self.temperatures, discounted_returns, strict=True):
             update = self.teacher.record(temperature, discounted_return)
             if update is not None:

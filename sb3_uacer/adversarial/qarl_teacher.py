@@ -225,14 +225,14 @@ class QARLTemperatureTeacher:
         k_star = self.target_concentration
         bound = self.performance_lower_bound
         trust_region = NonlinearConstraint(
-            lambda x: gamma_kl(x[0], k_old),
+            lambda x: gamma_kl(x[0], k_old),  # type: ignore[arg-type, return-value]  # scipy takes a scalar (np.atleast_1d); its stub wants a vector
             -np.inf,
             self.max_kl,
             jac=lambda x: np.array([[_gamma_kl_grad(x[0], k_old)]]),
             keep_feasible=True,
         )
         performance = NonlinearConstraint(
-            lambda x: weighted_return(x[0]),
+            lambda x: weighted_return(x[0]),  # type: ignore[arg-type, return-value]  # scipy takes a scalar (np.atleast_1d); its stub wants a vector
             bound,
             np.inf,
             jac=lambda x: np.array([[weighted_return_grad(x[0])]]),
@@ -242,12 +242,17 @@ class QARLTemperatureTeacher:
         bounds = Bounds(MIN_CONCENTRATION, np.inf, keep_feasible=True) if use_bounds else None
         # As in the reference, a start below the bounds (only an initial k < 1e-8 can be) is clipped to them.
         x0 = np.array([max(k_old, MIN_CONCENTRATION) if use_bounds else k_old])
+
+        def kl_to_target(x: np.ndarray) -> tuple[float, np.ndarray]:
+            """The objective and its gradient (``jac=True``)."""
+            return gamma_kl(x[0], k_star), np.array([_gamma_kl_grad(x[0], k_star)])
+
         try:
             with warnings.catch_warnings():
                 for message in _HARMLESS_TRUST_CONSTR_WARNINGS:
                     warnings.filterwarnings("ignore", message=message, category=UserWarning)
                 result = minimize(
-                    lambda x: (gamma_kl(x[0], k_star), np.array([_gamma_kl_grad(x[0], k_star)])),
+                    kl_to_target,
                     x0=x0,
                     jac=True,
                     method="trust-constr",

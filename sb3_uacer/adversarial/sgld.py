@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, overload
 
 import torch
 from torch.optim import Optimizer
@@ -97,6 +97,12 @@ class PreconditionedSGLD(Optimizer):
         """Add a group and check its hyperparameters, so a bad per-group value fails here, not mid-run."""
         super().add_param_group(param_group)
         _check_hyperparameters(self.param_groups[-1])
+
+    @overload
+    def step(self, closure: None = None) -> None: ...
+
+    @overload
+    def step(self, closure: Callable[[], float]) -> float: ...
 
     @torch.no_grad()
     def step(self, closure: Callable[[], float] | None = None) -> float | None:

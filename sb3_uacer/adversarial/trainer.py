@@ -97,14 +97,17 @@ def _class_path(obj: object) -> str:
     return f"{type(obj).__module__}:{type(obj).__qualname__}"
 
 
-def _import_class(path: str) -> type:
+def _import_class(path: str) -> Any:
+    """The object (a class) that ``path``, ``module:qualname``, names."""
     module, _, name = path.partition(":")
     return getattr(importlib.import_module(module), name)
 
 
 def _rng_state() -> dict[str, Any]:
     """Global RNG states (python, numpy, torch) as JSON-serialisable values."""
-    name, keys, position, has_gauss, cached = np.random.get_state()
+    numpy_state = np.random.get_state(legacy=True)  # legacy=True is numpy's default (its stub says False)
+    assert isinstance(numpy_state, tuple)  # what the legacy global RandomState (an MT19937) gives
+    name, keys, position, has_gauss, cached = numpy_state
     version, internal, gauss = random.getstate()
     return {
         "python": [version, list(internal), gauss],
@@ -293,10 +296,11 @@ class AdversarialTrainer:
         if hasattr(model, "set_training_progress"):  # UACERSAC; PhaseCallback pins it for any model
             model.set_training_progress(progress)
         env = model.get_env()
+        assert env is not None  # _check_models checked that it is a DummyVecEnv
         seed = self._phase_seed(iteration, phase.agent)
         if seed is not None:
             env.seed(seed)
-        model._last_obs = env.reset()
+        model._last_obs = env.reset()  # type: ignore[assignment]  # as in SB3's _setup_learn: its VecEnvObs is wider
         model._last_episode_starts = np.ones((env.num_envs,), dtype=bool)
         phase_callback = PhaseCallback(phase.n_episodes, progress, task_gamma=self.protagonist.gamma)
         user_callback = self._agent_callbacks[phase.agent]
@@ -309,7 +313,7 @@ class AdversarialTrainer:
         model.learn(
             total_timesteps=phase.n_episodes * horizon + 1,
             callback=CallbackList([*callbacks, phase_callback]),
-            log_interval=None,
+            log_interval=None,  # type: ignore[arg-type]  # SB3 annotates int, but its collect_rollouts takes None: no log dumps
             reset_num_timesteps=False,
             tb_log_name=phase.agent,
         )
@@ -409,7 +413,9 @@ class AdversarialTrainer:
         for agent, model in self.models.items():
             model.save(folder / f"{agent}.zip")
             if save_replay_buffers:
+                assert model.replay_buffer is not None  # a set-up model (it has an env) has its buffer
                 self._replay_checkpointer.write(agent, model.replay_buffer, model.num_timesteps, folder)
+        resumable = [(callback, getattr(callback, "resume_kwargs", None)) for callback in self.callbacks]
         state = {
             "checkpoint_format": CHECKPOINT_FORMAT,
             "iteration": self.iteration,
@@ -431,14 +437,14 @@ class AdversarialTrainer:
                 "verbose": self.verbose,
             },
             "callbacks": [
-                {"class": _class_path(callback), "kwargs": callback.resume_kwargs()}
-                for callback in self.callbacks
-                if callable(getattr(callback, "resume_kwargs", None))
+                {"class": _class_path(callback), "kwargs": resume_kwargs()}
+                for callback, resume_kwargs in resumable
+                if callable(resume_kwargs)
             ],
             "other_callbacks": [
                 type(callback).__name__
-                for callback in self.callbacks
-                if not callable(getattr(callback, "resume_kwargs", None))
+                for callback, resume_kwargs in resumable
+                if not callable(resume_kwargs)
             ],
         }
         (folder / "trainer.json").write_text(json.dumps(state))
@@ -491,10 +497,12 @@ class AdversarialTrainer:
                 raise ValueError(
                     "the checkpoint has an adversary: pass env=<task> or adversary_env=<AdversaryView>"
                 )
-            model = _import_class(class_path).load(folder / f"{agent}.zip", env=agent_env, device=device)
+            model_class: type[OffPolicyAlgorithm] = _import_class(class_path)
+            model = model_class.load(folder / f"{agent}.zip", env=agent_env, device=device)
             if state["replay_buffers"] and version == 1:
                 model.load_replay_buffer(folder / f"{agent}_replay_buffer.pkl")
             elif state["replay_buffers"]:
+                assert model.replay_buffer is not None  # load() sets the model up, buffer included
                 replay_checkpointer.restore(agent, model.replay_buffer, folder)
             models[agent] = model
         method = _import_class(state["method"])()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 T = TypeVar("T")
 
@@ -16,10 +16,11 @@ def check_choice(what: str, value: Any, allowed: tuple[str, ...]) -> str:
 
 
 def resolve(
-    value: str | T, base: type[T], registry: Mapping[str, Callable[..., T]], what: str, **kwargs: Any
+    value: str | T, base: type[Any], registry: Mapping[str, Callable[..., T]], what: str, **kwargs: Any
 ) -> T:
     """``value`` itself if it is a ``base`` instance, else ``registry[value](**kwargs)``.
 
+    :param base: the class of ``T`` (``type[Any]``, not ``type[T]``: mypy takes no abstract class there)
     :param what: the argument's name in error messages (``"aggregation"`` names ``aggregation_kwargs``)
     """
     if isinstance(value, base):
@@ -29,6 +30,6 @@ def resolve(
     if value not in registry:
         raise ValueError(f"unknown {what} {value!r}; allowed: {', '.join(sorted(registry))}")
     try:
-        return registry[value](**kwargs)
+        return registry[cast(str, value)](**kwargs)  # a key of registry, so a name
     except TypeError as error:
         raise ValueError(f"bad {what}_kwargs {kwargs} for {what} {value!r}: {error}") from None

@@ -60,7 +60,7 @@ def _class_path(obj: object) -> str:
     return f"{type(obj).__module__}:{type(obj).__qualname__}"
 
 
-def _fields(buffer: ReplayBuffer) -> dict[str, np.ndarray]:
+def _fields(buffer: ReplayBuffer | None) -> dict[str, np.ndarray]:
     """The per-row arrays of ``buffer`` by name (``observations.<key>`` for dict observations)."""
     if isinstance(buffer, HerReplayBuffer):
         raise ValueError(
@@ -95,8 +95,9 @@ def _fields(buffer: ReplayBuffer) -> dict[str, np.ndarray]:
     return fields
 
 
-def check_supported(buffer: ReplayBuffer) -> None:
-    """Raise a ``ValueError`` now, before training, for a buffer ``write`` could not store."""
+def check_supported(buffer: ReplayBuffer | None) -> None:
+    """Raise a ``ValueError`` now, before training, for a buffer ``write`` could not store (a
+    ``TypeError`` for no buffer at all)."""
     _fields(buffer)
 
 
@@ -214,7 +215,9 @@ class ReplayCheckpointer:
         for start, stop in ranges:
             file = f"{folder.name.lstrip('.')}-{start}-{stop}.npz"
             with open(directory / file, "xb") as stream:
-                np.savez(stream, **{field: array[start:stop] for field, array in fields.items()})
+                # typed Any: mypy would otherwise match a field to savez's allow_pickle (numpy >= 2.1)
+                segment: dict[str, Any] = {field: array[start:stop] for field, array in fields.items()}
+                np.savez(stream, **segment)
             segments.append({"file": file, "start": start, "stop": stop})
         manifest = {
             "format": FORMAT,

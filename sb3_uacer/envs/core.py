@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -126,7 +126,9 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
     ``action_space`` is the joint ``Tuple`` of both players' spaces.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"]}
+    observation_space: spaces.Box
+    action_space: spaces.Tuple
 
     def __init__(
         self,

@@ -52,6 +52,11 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
             ).unwrapped
         if not isinstance(task, MujocoEnv):
             raise ValueError(f"{gym_id!r} is not a Gymnasium MuJoCo task (got {type(task).__name__})")
+        if not (isinstance(task.observation_space, spaces.Box) and isinstance(task.action_space, spaces.Box)):
+            raise ValueError(
+                f"{gym_id!r}: the observation and action spaces must be Boxes, got "
+                f"{task.observation_space} and {task.action_space}"
+            )
         self._task = task
         low, high = task.observation_space.low, task.observation_space.high
         super().__init__(

@@ -9,9 +9,10 @@ evaluation can be tested here without MuJoCo.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
 
 from sb3_uacer.envs.core import AdversarialEnv, PhysicsParameter, Step
@@ -29,7 +30,7 @@ class AdversarialPendulumEnv(AdversarialEnv):
     :param render_mode: ``"rgb_array"`` (needs pygame) or None.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(
         self,
@@ -40,10 +41,13 @@ class AdversarialPendulumEnv(AdversarialEnv):
         render_mode: str | None = None,
     ) -> None:
         self._pendulum = PendulumEnv(render_mode=render_mode, g=g)
+        action_space, observation_space = self._pendulum.action_space, self._pendulum.observation_space
+        # Pendulum-v1's spaces are Boxes
+        assert isinstance(action_space, spaces.Box) and isinstance(observation_space, spaces.Box)
         super().__init__(
             task_name=task_name,
-            protagonist_action_space=self._pendulum.action_space,
-            observation_space=self._pendulum.observation_space,
+            protagonist_action_space=action_space,
+            observation_space=observation_space,
             adversary_dim=1,
             max_force=max_force,
             horizon=horizon,

@@ -12,6 +12,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from sb3_uacer.envs.core import AdversarialEnv
 from sb3_uacer.envs.registration import make_shared_env
@@ -67,7 +68,7 @@ class OpponentView(gym.Env[np.ndarray, np.ndarray]):
     :param overrides: keyword overrides of the task (``max_force``, ``bodies``, ``horizon``, ...).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"]}
     is_protagonist: ClassVar[bool]
 
     def __init__(
@@ -92,6 +93,7 @@ class OpponentView(gym.Env[np.ndarray, np.ndarray]):
         self.shared_env = shared_env
         self.observation_space = shared_env.observation_space
         sides = (shared_env.protagonist_action_space, shared_env.adversary_action_space)
+        self.opponent_action_space: spaces.Box
         self.action_space, self.opponent_action_space = sides if self.is_protagonist else sides[::-1]
         self._opponent_action_key = "adversary_action" if self.is_protagonist else "protagonist_action"
         self._reward_sign = 1.0 if self.is_protagonist else -1.0

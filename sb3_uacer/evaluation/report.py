@@ -187,14 +187,14 @@ def check_protocols(runs: list[Run]) -> None:
                 f"{run.path} differ in {'; '.join(differences)}; rerun `python -m sb3_uacer worst-case` "
                 "with the same settings, or report them separately"
             )
-    recorded = [run for run in runs if run.record is not None]
-    for run in recorded[1:]:
-        first = recorded[0]
-        differences = _differences(_record_protocol(first.record), _record_protocol(run.record))
-        same_task = [other for other in recorded if other.task == run.task]
-        if same_task[0].record.grid != run.record.grid:
-            differences.append(f"grid {same_task[0].record.grid} vs {run.record.grid}")
-            first = same_task[0]
+    recorded = [(run, run.record) for run in runs if run.record is not None]
+    for run, record in recorded[1:]:
+        first, first_record = recorded[0]
+        differences = _differences(_record_protocol(first_record), _record_protocol(record))
+        same_task, same_task_record = next((other, r) for other, r in recorded if other.task == run.task)
+        if same_task_record.grid != record.grid:
+            differences.append(f"grid {same_task_record.grid} vs {record.grid}")
+            first = same_task
         if differences:
             raise ValueError(
                 f"robustness records of different protocols cannot share one table: {first.path} and "

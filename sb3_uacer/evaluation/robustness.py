@@ -418,8 +418,8 @@ class RobustnessEvalCallback(EventCallback):
                     f"the eval env's task cannot ({error}); "
                     "grid=None sweeps the task's own grid"
                 ) from None
-            for value in values:
-                parameter.check(value)
+            for grid_value in values:
+                parameter.check(grid_value)
         self.n_eval_episodes = n_eval_episodes
         self.eval_freq = eval_freq
         self.every_iterations = every_iterations

@@ -167,7 +167,7 @@ def train_worst_case_adversary(
     adversary.learn(
         total_timesteps=n_episodes * env.shared_env.horizon + 1,
         callback=PhaseCallback(n_episodes, progress=None),
-        log_interval=None,
+        log_interval=None,  # type: ignore[arg-type]  # SB3 annotates int, but its collect_rollouts takes None: no log dumps
     )
     return adversary
 

@@ -117,8 +117,8 @@ class UACERPolicy(ActorChoicePolicy):
     ``SACPolicy``.
     """
 
-    critic: EnsembleCritic
-    critic_target: EnsembleCritic
+    critic: EnsembleCritic  # type: ignore[assignment]  # SB3 types it ContinuousCritic, which EnsembleCritic is not
+    critic_target: EnsembleCritic  # type: ignore[assignment]  # SB3 types it ContinuousCritic, which EnsembleCritic is not
 
     def __init__(
         self,
@@ -195,7 +195,9 @@ class UACERPolicy(ActorChoicePolicy):
             actor_optimizer_kwargs=actor_optimizer_kwargs,
         )
 
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> EnsembleCritic:
+    def make_critic(  # type: ignore[override]  # SB3's SACPolicy returns a ContinuousCritic
+        self, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> EnsembleCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
         critic_kwargs.update(
             activations=self.critic_activations, diverse_init=self.diversity, init_noise=self.init_noise

@@ -73,8 +73,8 @@ class UACERSAC(SAC):
         "MultiInputPolicy": MultiInputPolicy,
     }
     policy: UACERPolicy
-    critic: EnsembleCritic
-    critic_target: EnsembleCritic
+    critic: EnsembleCritic  # type: ignore[assignment]  # SB3 types it ContinuousCritic, which EnsembleCritic is not
+    critic_target: EnsembleCritic  # type: ignore[assignment]  # SB3 types it ContinuousCritic, which EnsembleCritic is not
 
     def __init__(
         self,
@@ -118,7 +118,8 @@ class UACERSAC(SAC):
         self.precision = precision
         self.aggregation = make_aggregation(aggregation, **(aggregation_kwargs or {}))
         self.aggregation_kwargs = aggregation_kwargs
-        env = maybe_make_env(env, verbose)
+        if env is not None:
+            env = maybe_make_env(env, verbose)
         if env is not None and not isinstance(env.action_space, spaces.Box):
             raise ValueError(
                 f"UACERSAC needs a continuous (gymnasium.spaces.Box) action space, got {env.action_space}"
@@ -311,6 +312,7 @@ class UACERSAC(SAC):
         ent_coef = self._current_ent_coef()
         if self.ent_coef_optimizer is None or self.log_ent_coef is None:
             return ent_coef
+        assert isinstance(self.target_entropy, float)  # a number since _setup_model (as SB3's SAC asserts)
         ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
         self.ent_coef_optimizer.zero_grad()
         ent_coef_loss.backward()

@@ -249,6 +249,17 @@ def test_mixedne_ld_sets_delta_and_rejects_plain_agents() -> None:
     assert isinstance(agent().actor, MixedNEActor)
 
 
+def test_the_adversarys_update_needs_the_q_function_and_the_protagonists_batch() -> None:
+    model = agent()
+    actor = model.actor
+    with pytest.raises(RuntimeError, match=r"no Q function for the adversary's update; the mixedne-ld method"):
+        actor.adversary_update(actor.optimizer)
+    trainer = AdversarialTrainer(model, None, method="mixedne-ld", n_iterations=1)
+    trainer.method.setup(trainer)
+    with pytest.raises(RuntimeError, match=r"no actor-loss batch for the adversary's update; it follows"):
+        actor.adversary_update(actor.optimizer)
+
+
 @pytest.mark.parametrize("target_mix", ["reference", "adversary"])
 def test_the_td_targets_next_action_mixes_as_the_reference_does(target_mix: str) -> None:
     """sac_ld.py's _next_q mixes two samples of the protagonist's policy ("reference", the default);

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import shimmy
 from dm_control import suite
+from gymnasium.envs.mujoco.inverted_pendulum_v5 import InvertedPendulumEnv
 
 from sb3_uacer.envs import TASKS, AdversarialEnv, make_shared_env
 
@@ -280,6 +281,29 @@ def test_a_non_mujoco_gymnasium_id_is_refused():
 
     with pytest.raises(ValueError, match=r"'CartPole-v1' is not a Gymnasium MuJoCo task \(got CartPoleEnv\)"):
         GymMujocoAdversarialEnv("CartPole-v1", bodies=("pole",), max_force=1.0)
+
+
+class DictObservationPendulum(InvertedPendulumEnv):
+    """A Gymnasium MuJoCo task whose observations are a Dict, which the adversarial env cannot stack."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.observation_space = gym.spaces.Dict({"state": self.observation_space})
+
+
+def test_a_mujoco_task_without_box_spaces_is_refused():
+    from sb3_uacer.envs.gym_mujoco_env import GymMujocoAdversarialEnv
+
+    gym.register("test/DictObservationPendulum-v0", entry_point=DictObservationPendulum)
+    try:
+        with pytest.raises(
+            ValueError,
+            match=r"'test/DictObservationPendulum-v0': the observation and action spaces must be Boxes, "
+            r"got Dict\('state': Box\(",
+        ):
+            GymMujocoAdversarialEnv("test/DictObservationPendulum-v0", bodies=("pole",), max_force=1.0)
+    finally:
+        gym.registry.pop("test/DictObservationPendulum-v0")
 
 
 def test_pendulum_disturbance_enters_the_dynamics_but_not_the_cost():
