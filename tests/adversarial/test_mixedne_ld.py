@@ -252,7 +252,9 @@ def test_mixedne_ld_sets_delta_and_rejects_plain_agents() -> None:
 def test_the_adversarys_update_needs_the_q_function_and_the_protagonists_batch() -> None:
     model = agent()
     actor = model.actor
-    with pytest.raises(RuntimeError, match=r"no Q function for the adversary's update; the mixedne-ld method"):
+    with pytest.raises(
+        RuntimeError, match=r"no Q function for the adversary's update; the mixedne-ld method"
+    ):
         actor.adversary_update(actor.optimizer)
     trainer = AdversarialTrainer(model, None, method="mixedne-ld", n_iterations=1)
     trainer.method.setup(trainer)
