@@ -4,11 +4,12 @@
     python benchmarks/study_cost.py --costs amx-bf16 benchmarks/study_paper.yml benchmarks/study_paper_k.yml
 
 Per run: gradient steps (per agent: (env steps - learning_starts) / train_freq) times the measured cost
-of one gradient step at the run's K and diversity, plus every training env step at the measured rollout
-cost, every robustness-sweep step at the sweep cost measured for the run's task and
-``evaluation.n_envs`` (``SWEEP_MS``), and for CAT every perturbed env step at ``MAS_MS``. The gradient-step costs are benchmarks/throughput.md's ms per env
-step (one gradient step per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated
-linearly in K between the measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
+of one gradient step at the run's K and diversity, plus every training env step at the rollout cost
+measured for the run's task (``ROLLOUT_MS``), every robustness-sweep step at the sweep cost measured
+for the run's task and ``evaluation.n_envs`` (``SWEEP_MS``), and for CAT every perturbed env step at
+``MAS_MS``. The gradient-step costs are benchmarks/throughput.md's ms per env step (one gradient step
+per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated linearly in K between the
+measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
 (2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower), ``amx-fp32`` and
 ``amx-bf16`` (1 thread on the Xeon with AMX, 2026-12-15, ``precision="fp32"`` / ``"bf16"``). Only runs
 at the paper's network size are estimated: smaller networks are far cheaper and not covered.
@@ -28,8 +29,18 @@ from sb3_uacer.envs import TASKS
 from sb3_uacer.sweep import load_study
 
 MEASURED_K = (2, 5, 10)
-ROLLOUT_MS = 1.5
-"""ms per training env step outside the gradient step (PERFORMANCE.md: 1.3-1.7 ms)."""
+PENDULUM_ROLLOUT_MS = 1.5
+"""ms per env step outside the gradient step in throughput.md's Pendulum figures (PERFORMANCE.md: 1.3-1.7
+ms for SB3's SAC), taken off them to leave the gradient step."""
+ROLLOUT_MS = {
+    "CartpoleSwingupSparse": 1.168,
+    "WalkerRun": 1.277,
+    "HopperHop": 1.174,
+    "CheetahRun": 1.169,
+}
+"""ms per training env step of an adversarial phase outside the gradient step (SB3's loop, the learner's
+and the frozen opponent's ``predict``, the physics) by task: ``python benchmarks/rollout_cost.py --rounds
+10`` on one thread of the 2-core AMD EPYC (2026-12-18, benchmarks/rollout_cost.md)."""
 SWEEP_MS = {
     "CartpoleSwingupSparse": {1: 0.594, 11: 0.196},
     "WalkerRun": {1: 0.677, 11: 0.300},
@@ -56,7 +67,7 @@ class StepCosts:
 
 
 def _minus_rollout(*ms_per_env_step: float) -> tuple[float, float, float]:
-    return tuple(ms - ROLLOUT_MS for ms in ms_per_env_step)  # type: ignore[return-value]
+    return tuple(ms - PENDULUM_ROLLOUT_MS for ms in ms_per_env_step)  # type: ignore[return-value]
 
 
 COSTS = {
@@ -92,7 +103,7 @@ def run_hours(config: dict, task: str, n_iterations: int, costs: StepCosts) -> t
         raise SystemExit(
             f"{config['source']}: no sweep cost measured for {task} with n_envs {n_envs}: see SWEEP_MS"
         )
-    other_ms = agents * env_steps * ROLLOUT_MS + eval_steps * SWEEP_MS[task][n_envs]
+    other_ms = agents * env_steps * ROLLOUT_MS[task] + eval_steps * SWEEP_MS[task][n_envs]
     if config["method"] == "cat":  # MAS runs in the iterations whose radius is above 0
         method = METHODS["cat"](**config.get("method_kwargs", {}))
         start = method.curriculum[0]

@@ -8,6 +8,7 @@ derives from it): one mechanism, the algorithms' gradient steps unchanged.
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import torch as th
@@ -62,6 +63,18 @@ class ActorChoicePolicy(SACPolicy):
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
         return self.actor_class(**actor_kwargs, **self.actor_extra_kwargs).to(self.device)
+
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3's, skipped when every module of the actor and the critic is in ``mode`` already.
+
+        SB3 calls it in every ``predict`` and rollout step (three times per env step of an adversarial
+        phase), and ``train(mode)`` sets each module's flag through ``nn.Module.__setattr__``: ~60 us
+        for UACERSAC's policy, ~160 us for SAC's. Reading the flags costs less than half of that.
+        """
+        if self.training != mode or any(
+            module.training != mode for module in itertools.chain(self.actor.modules(), self.critic.modules())
+        ):
+            super().set_training_mode(mode)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -411,3 +411,32 @@ def test_fresh_learn_drops_the_drivers_progress() -> None:
     model.set_training_progress(0.25)
     model.learn(40, reset_num_timesteps=False)  # a continuation keeps the driver's value
     assert model.training_progress == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("algo", [UACERSAC, SAC])
+def test_training_mode_walks_the_modules_only_when_it_changes(
+    algo: type, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    policy_class = ActorChoicePolicy if algo is SAC else "MlpPolicy"
+    model = algo(
+        policy_class, "Pendulum-v1", learning_starts=0, batch_size=8, policy_kwargs=dict(net_arch=[8])
+    )
+    model.learn(10)
+    policy, obs = model.policy, np.zeros(3, dtype=np.float32)
+    trained = [*policy.actor.modules(), *policy.critic.modules()]
+    policy.set_training_mode(False)
+    walks: list[bool] = []
+    train = th.nn.Module.train
+    monkeypatch.setattr(
+        th.nn.Module, "train", lambda module, mode=True: walks.append(mode) or train(module, mode)
+    )
+    policy.set_training_mode(True)
+    assert walks == [True] * len(trained) and all(module.training for module in trained)
+    walks.clear()
+    policy.set_training_mode(True)
+    model.predict(obs)  # to eval mode: a walk
+    model.predict(obs)  # in eval mode already: none
+    assert walks == [False] * len(trained) and not any(module.training for module in trained)
+    policy.actor.latent_pi.train(True)  # a module put in training mode by hand is put back, as SB3 does
+    model.predict(obs)
+    assert not any(module.training for module in trained)
