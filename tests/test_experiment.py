@@ -238,6 +238,7 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
         ),
         (["adversary.batch_size:'64'"], r"adversary.batch_size must be a number, got '64'"),
         (["nocolon"], r"-params: expected key:value, got 'nocolon'"),
+        (["n_iterations.every:3"], r"-params: n_iterations in 'n_iterations.every' is not a mapping"),
         (["checkpoint_every:0"], r"\[Pendulum\]: checkpoint_every must be >= 1, got 0"),
         (["episodes_per_agent:0"], r"\[Pendulum\]: episodes_per_agent must be >= 1, got 0"),
         (["evaluation.n_envs:0"], r"\[Pendulum\] evaluation: n_envs must be >= 1, got 0"),
@@ -269,6 +270,23 @@ def test_a_key_glued_to_its_value_in_a_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(
         experiment.ConfigError, match=r"glued.yml \[Pendulum\] reads as the key 'n_critics:3'"
     ):
+        experiment.load_config(path, "Pendulum")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("Pendulum: {method: rarl", r"bad.yml: cannot read the config: while parsing a flow mapping"),
+        ("- Pendulum\n- rarl\n", r"bad.yml: expected a mapping of task names to settings, got list"),
+        ("Pendulum: {n_iterations: 3}\n", r"bad.yml \[Pendulum\]: missing key 'method'; allowed: cat, "),
+    ],
+)
+def test_a_config_file_that_is_not_a_config_is_named_with_what_is_wrong(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    path = tmp_path / "bad.yml"
+    path.write_text(text)
+    with pytest.raises(experiment.ConfigError, match=message):
         experiment.load_config(path, "Pendulum")
 
 

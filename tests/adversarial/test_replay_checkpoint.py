@@ -292,6 +292,29 @@ def test_a_kill_between_writing_and_publishing_resumes_from_the_previous_checkpo
         ]
 
 
+def test_a_save_clears_what_a_killed_save_left_and_the_segments_no_checkpoint_names(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    # what a SIGKILL during a save leaves: its staging folder and segments no published manifest names
+    (run / ".checkpoint-000001-x7k2").mkdir(parents=True)
+    (run / ".checkpoint-000001-x7k2" / "trainer.json").write_text("{")
+    for agent in ("protagonist", "adversary"):
+        (run / SEGMENTS / agent).mkdir(parents=True)
+        (run / SEGMENTS / agent / "checkpoint-000001-x7k2-0-40.npz").write_bytes(b"torn")
+    single = AdversarialTrainer(
+        _model(UACERSAC, ProtagonistView, 3, 1000), None, method="sac", n_iterations=1, episodes_per_agent=1
+    )
+    single.learn()
+    final = single.save(run)
+    assert sorted(path.name for path in run.iterdir()) == ["LATEST", final.name, SEGMENTS]
+    assert [path.name for path in (run / SEGMENTS).iterdir()] == ["protagonist"]  # no adversary: removed
+    manifest = json.loads((final / manifest_name("protagonist")).read_text())
+    assert {file.name for file in (run / SEGMENTS / "protagonist").iterdir()} == {
+        segment["file"] for segment in manifest["segments"]
+    }
+    resumed = AdversarialTrainer.load(run, env=_pendulum)
+    assert_same_buffer(resumed.protagonist.replay_buffer, single.protagonist.replay_buffer)
+
+
 def test_previous_format_checkpoints_still_load(tmp_path: Path) -> None:
     run = _trainer("uacer-tqc", 1000)
     run.n_iterations = 2

@@ -193,6 +193,30 @@ def test_the_report_refuses_worst_case_results_of_different_protocols(tmp_path):
         report(root, tmp_path / "out")
 
 
+def test_the_report_refuses_records_of_one_task_over_different_grids(tmp_path):
+    root = tmp_path / "runs"
+    other = RobustnessGrid("mass", (0.5, 2.0), "length", (0.5, 1.5))
+
+    def run_over(grid: RobustnessGrid, task: str, method: str) -> None:
+        folder = root / task / method / "seed_0"
+        RobustnessRecord.empty(grid, 1, False, 0).append(5, 100, np.ones((2, 2, 1)), 0.1).save(
+            folder / "robustness.npz"
+        )
+        (folder / "config.json").write_text(json.dumps({"method": method, "seed": 0}))
+
+    run_over(GRID, "Pendulum", "UACER")
+    run_over(other, "CartpoleSwingupSparse", "UACER")
+    run_over(other, "CartpoleSwingupSparse", "QARL")
+    report(root, tmp_path / "out")  # each task over one grid: another task's may differ
+    run_over(other, "Pendulum", "QARL")
+    with pytest.raises(
+        ValueError,
+        match=r"robustness records of different protocols cannot share one table: \S*Pendulum/QARL/seed_0 "
+        r"and \S*Pendulum/UACER/seed_0 differ in grid .*2\.0.* vs .*1\.5",
+    ):
+        report(root, tmp_path / "out")
+
+
 def test_a_record_keeps_its_perturbation_protocol(tmp_path):
     record = RobustnessRecord.empty(GRID, 1, False, 0, protocol="reference").append(
         5, 100, np.ones((2, 2, 1)), 0.1
