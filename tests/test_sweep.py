@@ -4,7 +4,10 @@ study errors."""
 import dataclasses
 import json
 import os
+import signal
+import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -336,3 +339,38 @@ def test_a_run_process_that_dies_is_a_failed_run_and_the_others_go_on(tmp_path: 
         0: "the run's process exited with code 3 before reporting",
         1: None,
     }
+
+
+def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: Path) -> None:
+    """A scheduler's SIGTERM: exit status 130, no run process left behind, the last checkpoint loadable."""
+    output = tmp_path / "runs"
+    study = write_study(
+        tmp_path, output=str(output), configs=[str(CONFIGS / "sac.yml")], seeds=[0], n_iterations=500
+    )
+    run = sweep.load_study(study).runs[0]
+    latest = run.folder / "checkpoint" / "LATEST"
+    command = [sys.executable, "-m", "sb3_uacer", "sweep", "--config", str(study), "--workers", "1"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        deadline = time.monotonic() + 300
+        while not latest.is_file() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert latest.is_file(), "no checkpoint within 300 s"
+        children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
+        # the run's process (multiprocessing's resource tracker, the other child, ends after the sweep)
+        runs = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        assert len(runs) == 1
+        process.send_signal(signal.SIGTERM)
+        try:
+            _, stderr = process.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            for pid in (process.pid, int(runs[0])):
+                os.kill(pid, signal.SIGKILL)
+            raise
+    assert process.returncode == 130
+    assert "interrupted: the runs keep their checkpoints; run the sweep again to resume" in stderr
+    assert not Path(f"/proc/{runs[0]}").exists(), "the run's process was left running"
+    config = experiment.load_config(CONFIGS / "sac.yml", "Pendulum", TINY)
+    resumed = experiment.AdversarialTrainer.load(
+        run.folder / "checkpoint", env=experiment.task_env("Pendulum", config), callbacks=[], log_folder=None
+    )
+    assert 1 <= resumed.iteration < 500
