@@ -67,9 +67,10 @@ class ActorChoicePolicy(SACPolicy):
     def set_training_mode(self, mode: bool) -> None:
         """SB3's, skipped when every module of the actor and the critic is in ``mode`` already.
 
-        SB3 calls it in every ``predict`` and rollout step (three times per env step of an adversarial
-        phase), and ``train(mode)`` sets each module's flag through ``nn.Module.__setattr__``: ~60 us
-        for UACERSAC's policy, ~160 us for SAC's. Reading the flags costs less than half of that.
+        SB3 calls it in every gradient step, rollout step and ``predict``: four times per env step of
+        an adversarial phase (the learner's three, the frozen opponent's ``predict``), of which two
+        change the mode. ``train(mode)`` sets each module's flag through ``nn.Module.__setattr__``:
+        ~60 us for UACERSAC's policy, ~160 us for SAC's; reading the flags costs a third of that.
         """
         if self.training != mode or any(
             module.training != mode for module in itertools.chain(self.actor.modules(), self.critic.modules())
