@@ -468,7 +468,8 @@ def train(
     (folder / "config.json").write_text(json.dumps(meta, indent=2, default=str))
     with (folder / "command.txt").open("a") as handle:
         handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
-    trainer.learn()
+    with trainer:
+        trainer.learn()
     for agent, model in trainer.models.items():
         model.save(folder / f"{agent}.zip")
     return trainer, folder

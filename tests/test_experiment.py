@@ -83,7 +83,13 @@ def test_train_resume_worst_case_and_report(tmp_path: Path) -> None:
 
 def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
     config = "zoo_configs/adversarial/sac.yml"
-    experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY, progress_bar=False)
+    trainer, _ = experiment.train(
+        config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY, progress_bar=False
+    )
+    csv_files = [
+        output.file for output in trainer.protagonist.logger.output_formats if hasattr(output, "file")
+    ]
+    assert csv_files and all(handle.closed for handle in csv_files)  # train() closes the run's logs
     with pytest.raises(experiment.ConfigError, match="already holds a run: pass --resume"):
         experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY)
     with pytest.raises(experiment.ConfigError, match="--resume: no checkpoint in"):

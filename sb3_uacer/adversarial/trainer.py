@@ -208,6 +208,7 @@ class AdversarialTrainer:
         """Per iteration: mean episode return of each phase and wall-clock seconds."""
         self._replay_checkpointer = ReplayCheckpointer(LATEST)
         self._agent_callbacks = {"protagonist": protagonist_callback, "adversary": adversary_callback}
+        self._closed = False
         self._check_models()
         self._wire_opponents()
         self._set_loggers(_log_suffix)
@@ -332,6 +333,8 @@ class AdversarialTrainer:
 
     def train(self) -> tuple[OffPolicyAlgorithm, OffPolicyAlgorithm | None]:
         """Run the remaining iterations; returns ``(protagonist, adversary)``."""
+        if self._closed:
+            raise RuntimeError("this trainer is closed (its log files with it): load its checkpoint to go on")
         self.method.setup(self)
         for callback in self.callbacks:
             if hasattr(callback, "on_trainer_start"):
@@ -352,6 +355,26 @@ class AdversarialTrainer:
         return self.protagonist, self.adversary
 
     learn = train
+
+    def close(self) -> None:
+        """Close the log files of the loggers this trainer gave the models (csv, TensorBoard).
+
+        The models stay usable: a later ``learn()`` of one alone makes its own logger, as SB3 does
+        for a model without one. Closing twice does nothing; ``with AdversarialTrainer(...) as
+        trainer:`` closes on leaving the block.
+        """
+        if self._closed:
+            return
+        for model in self.models.values():
+            model.logger.close()
+            model._custom_logger = False  # SB3's flag of set_logger(): learn() configures a new logger
+        self._closed = True
+
+    def __enter__(self) -> AdversarialTrainer:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
 
     def _train_iteration(self, iteration: int) -> bool:
         """One iteration; ``False`` when a callback asked to stop."""

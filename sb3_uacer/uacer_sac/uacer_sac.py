@@ -58,11 +58,12 @@ class UACERSAC(SAC):
         ``learning_starts`` counts them (``num_timesteps``: each env of a VecEnv counts); the critics
         start at ``learning_starts``
     :param precision: ``"fp32"`` (SB3's numerics) or ``"bf16"``: the hidden-layer matmuls of the
-        critics and of the actor in bfloat16 with fp32 accumulation, about twice as fast where the
-        hardware multiplies bf16 natively (CPUs with AMX or AVX512-BF16, GPUs of compute capability
-        >= 8.0; refused elsewhere, see ``sb3_uacer.common.precision``). Weights, optimiser states,
-        targets, the critics' outputs, the TDU mean and std, log-probabilities, the TD target, the
-        losses and the entropy coefficient stay fp32; rollouts and ``predict`` compute in fp32
+        critics (online and target) and of the actor in bfloat16 with fp32 accumulation, about twice
+        as fast where the hardware multiplies bf16 natively (CPUs with AMX or AVX512-BF16, GPUs of
+        compute capability >= 8.0; refused elsewhere, see ``sb3_uacer.common.precision``). Weights
+        (the target critics' Polyak averages included), optimiser states, the critics' outputs, the
+        TDU mean and std, log-probabilities, the TD target, the losses and the entropy coefficient
+        stay fp32; rollouts and ``predict`` compute in fp32
     :param policy_kwargs: as in SB3; ``n_critics`` (K, default 5), ``diversity`` (default True) and
         ``net_arch`` (default 3 x 256) set the ensemble
     """

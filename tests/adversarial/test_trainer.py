@@ -202,6 +202,20 @@ def test_one_logger_per_model_for_the_whole_run(tmp_path: Path) -> None:
         assert list((tmp_path / agent).glob("events.out.tfevents.*"))
 
 
+def test_close_closes_the_log_files_and_leaves_the_models_usable(tmp_path: Path) -> None:
+    with trainer(n_iterations=1, log_folder=tmp_path / "logs", log_formats=["csv"]) as run:
+        run.learn()
+        files = [output.file for model in run.models.values() for output in model.logger.output_formats]
+        assert files and not any(handle.closed for handle in files)
+    assert all(handle.closed for handle in files)
+    run.close()  # twice: nothing happens
+    with pytest.raises(RuntimeError, match="this trainer is closed"):
+        run.learn()
+    run.protagonist.tensorboard_log = str(tmp_path / "alone")
+    run.protagonist.learn(20, tb_log_name="alone", reset_num_timesteps=False)  # SB3 makes a logger
+    assert list((tmp_path / "alone").glob("alone_*/events.out.tfevents.*"))
+
+
 def test_resume_continues_exactly(tmp_path: Path) -> None:
     straight = trainer(n_iterations=4, seed=3)
     straight.learn()
