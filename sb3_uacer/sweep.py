@@ -36,6 +36,11 @@ resume from it, and a folder without a checkpoint (a run killed or failed in its
 emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
 failed runs. Run one sweep per output folder at a time.
 
+Ctrl-C or SIGTERM (a scheduler) stops the sweep with exit status 130 and its runs' processes with it:
+each unwinds (a checkpoint being written is discarded, the previous one stays) and ends its sweep.log
+with "stopped by SIGTERM" (or SIGINT). A run's process that gets such a signal on its own is a failed
+run, "the run's process was stopped by SIGTERM".
+
 With ``--ray [ADDRESS]`` each run is a Ray task holding threads_per_run CPUs (default 1) and
 ``--gpus-per-run`` GPUs (default 0: the run sees no GPU) on the cluster at ADDRESS (``auto``,
 ``head-node:6379``; ``ray://`` addresses need ``ray[client]``; without ADDRESS: ``RAY_ADDRESS``, else the
@@ -84,6 +89,8 @@ if TYPE_CHECKING:
     from sb3_uacer.evaluation.report import Report
 
 LOG_FILE = "sweep.log"
+STOP_SECONDS = 30.0
+"""How long an interrupted sweep waits for a run's process to unwind before it kills it."""
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 STUDY_KEYS: dict[str, type] = {
     "output": str,
@@ -346,6 +353,21 @@ def _clear(folder: Path) -> None:
             entry.unlink()
 
 
+class RunStopped(BaseException):
+    """A run's process got SIGTERM or SIGINT: raised in it so that it unwinds, writes why it stopped in
+    its log and releases what it holds (a save in progress is discarded, the last checkpoint stays)."""
+
+
+def _stop_run(signum: int, frame: object) -> None:
+    for each in (signal.SIGTERM, signal.SIGINT):  # Ctrl-C reaches the run, then the sweep's terminate()
+        signal.signal(each, _already_stopping)
+    raise RunStopped(signal.Signals(signum).name)
+
+
+def _already_stopping(signum: int, frame: object) -> None:
+    """A second signal while the run unwinds: nothing to do (SIG_IGN would raise for one in flight)."""
+
+
 def train_run(run: Run, threads: int) -> str | None:
     """Train ``run`` in this process with its output in its ``sweep.log``; None, or its error in a line.
 
@@ -384,6 +406,9 @@ def train_run(run: Run, threads: int) -> str | None:
         except Exception as error:
             traceback.print_exc()
             return _one_line(error)
+        except RunStopped as stop:
+            print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} stopped by {stop}", flush=True)
+            raise
         finally:
             sys.argv = argv
         print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} finished", flush=True)
@@ -391,7 +416,12 @@ def train_run(run: Run, threads: int) -> str | None:
 
 
 def _pool_worker(run: Run, threads: int, results: Connection) -> None:
-    results.send(train_run(run, threads))
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, _stop_run)
+    try:
+        results.send(train_run(run, threads))
+    except RunStopped as stop:
+        results.send(f"the run's process was stopped by {stop}")
     results.close()
 
 
@@ -492,7 +522,11 @@ def run_local(
     finally:
         for process, _, _ in active.values():  # interrupted: the checkpoints stay for a resume
             process.terminate()
-            process.join()
+        for process, _, _ in active.values():
+            process.join(STOP_SECONDS)
+            if process.exitcode is None:  # still unwinding: stuck in a long native call
+                process.kill()
+                process.join()
     return results
 
 

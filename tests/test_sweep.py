@@ -341,6 +341,31 @@ def test_a_run_process_that_dies_is_a_failed_run_and_the_others_go_on(tmp_path: 
     }
 
 
+def _signalled_while_training(run: sweep.Run, threads: int) -> str | None:
+    os.kill(os.getpid(), signal.SIGTERM if run.seed == 0 else signal.SIGINT)
+    time.sleep(60)  # the signal's handler stops the run long before
+    return None
+
+
+def _signalled_run_worker(run: sweep.Run, threads: int, results: Connection) -> None:
+    """The sweep's own worker, in a run process whose training gets a signal (a kill of that process)."""
+    sweep.train_run = _signalled_while_training  # this process's module: the worker looks it up there
+    sweep._pool_worker(run, threads, results)
+
+
+def test_a_signalled_run_process_reports_why_it_stopped(tmp_path: Path) -> None:
+    runs = list(sweep.load_study(write_tiny_study(tmp_path)).runs)[:2]
+    progress = sweep.Progress(len(runs), 0)
+    started = time.monotonic()
+    results = sweep.run_local(runs, 2, 1, progress, worker=_signalled_run_worker)
+    progress.close()
+    assert {run.seed: error for run, error in results.items()} == {
+        0: "the run's process was stopped by SIGTERM",
+        1: "the run's process was stopped by SIGINT",
+    }
+    assert time.monotonic() - started < 30
+
+
 def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: Path) -> None:
     """A scheduler's SIGTERM: exit status 130, no run process left behind, the last checkpoint loadable."""
     output = tmp_path / "runs"
@@ -368,7 +393,9 @@ def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: 
             raise
     assert process.returncode == 130
     assert "interrupted: the runs keep their checkpoints; run the sweep again to resume" in stderr
+    assert "leaked" not in stderr  # the run's process unwound and released its semaphores
     assert not Path(f"/proc/{runs[0]}").exists(), "the run's process was left running"
+    assert (run.folder / sweep.LOG_FILE).read_text().splitlines()[-1].endswith(" stopped by SIGTERM")
     config = experiment.load_config(CONFIGS / "sac.yml", "Pendulum", TINY)
     resumed = experiment.AdversarialTrainer.load(
         run.folder / "checkpoint", env=experiment.task_env("Pendulum", config), callbacks=[], log_folder=None

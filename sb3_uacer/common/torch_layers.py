@@ -136,9 +136,22 @@ class MemberActivations(th.autograd.Function):
 
 def draw_activations(n_members: int, n_layers: int, generator: th.Generator | None = None) -> list[list[str]]:
     """One activation name per hidden layer per member, uniform over ``ACTIVATIONS``."""
+    return _decode_activations(th.randint(len(ACTIVATIONS), (n_members, n_layers), generator=generator))
+
+
+def _decode_activations(codes: th.Tensor) -> list[list[str]]:
     names = list(ACTIVATIONS)
-    codes = th.randint(len(names), (n_members, n_layers), generator=generator)
     return [[names[code] for code in row] for row in codes.tolist()]
+
+
+def _encode_activations(activations: list[list[str]] | None, n_members: int, n_layers: int) -> th.Tensor:
+    """``(K, layers)`` indices into ``ACTIVATIONS``; -1 everywhere for one activation for all members."""
+    if activations is None:
+        return th.full((n_members, n_layers), -1, dtype=th.long)
+    names = list(ACTIVATIONS)
+    return th.tensor([[names.index(name) for name in row] for row in activations], dtype=th.long).reshape(
+        n_members, n_layers
+    )
 
 
 def check_activations(
@@ -211,6 +224,10 @@ class EnsembleMLP(nn.Module):
         self.init_noise = init_noise
         self.compute_dtype = compute_dtype
         self.activations = None if activations is None else [list(row) for row in activations]
+        self.activation_codes: th.Tensor
+        self.register_buffer(
+            "activation_codes", _encode_activations(self.activations, n_members, len(hidden_dims))
+        )
         dims = [input_dim, *hidden_dims]
         self.weights = nn.ParameterList(
             nn.Parameter(th.empty(n_members, d_in, d_out)) for d_in, d_out in itertools.pairwise(dims)
@@ -279,6 +296,43 @@ class EnsembleMLP(nn.Module):
                 else:
                     weight.uniform_(-base, base)
                     bias.uniform_(-base, base)
+
+    def _load_from_state_dict(
+        self,
+        state_dict: dict[str, Any],
+        prefix: str,
+        local_metadata: dict[str, Any],
+        strict: bool,
+        missing_keys: list[str],
+        unexpected_keys: list[str],
+        error_msgs: list[str],
+    ) -> None:
+        """Load the weights and take their members' activations (``activation_codes``), so that
+        weights copied into another ensemble compute what they computed."""
+        key = prefix + "activation_codes"
+        saved = state_dict.get(key)
+        if saved is not None and saved.shape == self.activation_codes.shape and saved.numel():
+            shared = bool((saved == -1).all())  # else torch reports the other shape
+            if not shared and not bool(((saved >= 0) & (saved < len(ACTIVATIONS))).all()):
+                raise ValueError(
+                    f"{key} must be -1 everywhere or indices into {list(ACTIVATIONS)}, got {saved.tolist()}"
+                )
+            if shared != (self.activations is None):
+                per_member = "one activation per member and layer (diversity=True)"
+                one = "one activation for all members (diversity=False)"
+                saved_kind, own = (one, per_member) if shared else (per_member, one)
+                raise ValueError(
+                    f"the saved weights come from an ensemble with {saved_kind}, this ensemble has {own}: "
+                    f"build the model with diversity={not shared} to load them"
+                )
+        super()._load_from_state_dict(
+            state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+        )
+        if key in missing_keys:  # saved before the activations were: they come from the policy's kwargs
+            missing_keys.remove(key)
+        elif self.activations is not None:
+            self.activations = _decode_activations(self.activation_codes)
+            self._plans.clear()
 
     def _activate(self, hidden: th.Tensor, runs: Runs) -> th.Tensor:
         """Activate a matmul output in place (no backward needs it, only the activation's output)."""

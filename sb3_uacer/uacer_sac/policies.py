@@ -170,7 +170,7 @@ class UACERPolicy(ActorChoicePolicy):
         # Plain attributes may be set before nn.Module.__init__; make_critic (called from the
         # parent constructor) needs them.
         self.diversity = diversity
-        self.critic_activations = critic_activations
+        self._critic_activations = critic_activations
         self.init_noise = init_noise
         super().__init__(
             observation_space,
@@ -200,9 +200,15 @@ class UACERPolicy(ActorChoicePolicy):
     ) -> EnsembleCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
         critic_kwargs.update(
-            activations=self.critic_activations, diverse_init=self.diversity, init_noise=self.init_noise
+            activations=self._critic_activations, diverse_init=self.diversity, init_noise=self.init_noise
         )
         return EnsembleCritic(**critic_kwargs).to(self.device)
+
+    @property
+    def critic_activations(self) -> list[list[str]] | None:
+        """The critics' activations: those drawn or given at construction, or those of the weights
+        loaded since (``load_state_dict`` takes them from the saved critics)."""
+        return self.critic.q_networks.activations
 
     def set_compute_dtype(self, dtype: th.dtype | None) -> None:
         """Compute the hidden layers of the critics and of every actor in ``dtype`` (mixed precision).

@@ -11,7 +11,7 @@ from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
 from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
 from stable_baselines3.sac import SAC
 
@@ -199,6 +199,16 @@ class UACERSAC(SAC):
         self._n_stat_steps = 0
         self._ent_coef_loss_sum = th.zeros((), device=self.device)
         self._n_ent_coef_steps = 0
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | TensorDict,
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """SB3's, and the critics' activations follow the loaded weights into the saved policy_kwargs."""
+        super().set_parameters(load_path_or_dict, exact_match, device)
+        self.policy_kwargs = {**self.policy_kwargs, "critic_activations": self.policy.critic_activations}
 
     @property
     def training_progress(self) -> float:

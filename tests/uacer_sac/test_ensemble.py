@@ -177,6 +177,25 @@ def test_draw_activations_is_seeded_and_uses_all_kinds() -> None:
     assert len(first) == 10 and all(len(row) == 3 for row in first)
 
 
+def test_the_activations_load_with_the_weights() -> None:
+    source = EnsembleMLP(3, 4, [8, 8], activations=[["elu", "relu"], ["relu", "relu"], ["leaky_relu", "elu"]])
+    target = EnsembleMLP(3, 4, [8, 8], activations=[["relu", "relu"]] * 3)
+    x = th.randn(6, 4)
+    target(x)  # caches its activation runs
+    assert source.state_dict()["activation_codes"].tolist() == [[2, 0], [0, 0], [1, 2]]
+    target.load_state_dict(source.state_dict())
+    assert target.activations == source.activations
+    th.testing.assert_close(target(x), source(x))
+    linear = EnsembleMLP(3, 4, [], activations=[[]] * 3)
+    linear.load_state_dict(EnsembleMLP(3, 4, [], activations=[[]] * 3).state_dict())  # no codes to compare
+    corrupted = source.state_dict()
+    corrupted["activation_codes"][0, 0] = 7
+    with pytest.raises(
+        ValueError, match=r"activation_codes must be -1 everywhere or indices into \['relu', "
+    ):
+        target.load_state_dict(corrupted)
+
+
 @pytest.mark.parametrize("threads", [1, 2])
 def test_no_hidden_layer_makes_k_linear_models(threads: int, request: pytest.FixtureRequest) -> None:
     if threads == 2:

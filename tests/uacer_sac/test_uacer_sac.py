@@ -300,6 +300,45 @@ def test_actor_learning_starts_delays_actor_and_temperature() -> None:
         make_model(actor_learning_starts=-1)
 
 
+def test_weights_copied_into_another_model_bring_their_critics_activations(tmp_path: Path) -> None:
+    trained, fresh = make_model(seed=0), make_model(seed=1)
+    trained.learn(64)
+    assert fresh.policy.critic_activations != trained.policy.critic_activations  # drawn per model
+    fresh.set_parameters(trained.get_parameters())
+    obs, actions = th.randn(7, 3), th.rand(7, 1) * 2 - 1
+    assert fresh.policy.critic_activations == trained.policy.critic_activations
+    for critic in ("critic", "critic_target"):
+        th.testing.assert_close(getattr(fresh, critic)(obs, actions), getattr(trained, critic)(obs, actions))
+    assert fresh.policy_kwargs["critic_activations"] == trained.policy.critic_activations  # saved with it
+    fresh.save(tmp_path / "fresh")
+    reloaded = UACERSAC.load(tmp_path / "fresh")
+    th.testing.assert_close(reloaded.critic(obs, actions), trained.critic(obs, actions))
+    fresh.learn(40)  # the ensemble's cached activation runs follow too
+
+
+def test_weights_saved_before_the_activations_were_still_load() -> None:
+    trained, fresh = make_model(seed=0), make_model(seed=0)
+    params = trained.get_parameters()
+    for critic in ("critic", "critic_target"):
+        del params["policy"][f"{critic}.q_networks.activation_codes"]
+    fresh.set_parameters(params, exact_match=True)
+    obs, actions = th.randn(7, 3), th.rand(7, 1) * 2 - 1
+    th.testing.assert_close(fresh.critic(obs, actions), trained.critic(obs, actions))
+
+
+def test_weights_of_diverse_critics_do_not_load_into_uniform_ones() -> None:
+    diverse = make_model()
+    uniform = make_model(policy_kwargs={**TINY, "diversity": False})
+    refusal = (
+        r"one activation per member and layer \(diversity=True\), this ensemble has one activation for "
+        r"all members \(diversity=False\): build the model with diversity=True to load them"
+    )
+    with pytest.raises(ValueError, match=refusal):
+        uniform.set_parameters(diverse.get_parameters())
+    with pytest.raises(ValueError, match=r"build the model with diversity=False to load them"):
+        diverse.set_parameters(uniform.get_parameters())
+
+
 def test_the_policy_alone_saves_and_loads_as_an_sb3_policy(tmp_path: Path) -> None:
     """``model.policy.save`` / ``Policy.load`` (SB3's way to ship a policy without the algorithm) rebuild
     the drawn critic activations, the initialisation settings and, for ``ActorChoicePolicy``, the actor."""
