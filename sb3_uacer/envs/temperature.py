@@ -38,6 +38,7 @@ class TemperatureEnv(AdversarialEnv):
             render_mode=env.render_mode,
         )
         self.env = env
+        self.metadata = env.metadata  # render modes and fps: the task's
         self.temperature = self._check(temperature)
         self._queue: deque[float] = deque()
 

@@ -38,6 +38,9 @@ class UACERSAC(SAC):
 
     Everything SB3's SAC does is kept (this class only replaces its gradient step); the
     parameters below are those that differ or are new. Other parameters: see SB3's ``SAC``.
+    One difference in logging: the ``train/`` losses, Q statistics and ``ent_coef`` are averaged
+    on the device since the previous log dump and recorded by ``dump_logs`` (SB3 records them at
+    the end of each ``train()``), which costs one host transfer per dump instead of one per step.
 
     :param learning_rate: learning rate of the actor (a schedule of the progress remaining, as in SB3)
     :param qf_learning_rate: learning rate of the critics; ``None``: ``learning_rate``

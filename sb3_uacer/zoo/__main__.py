@@ -60,7 +60,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("options", nargs=argparse.REMAINDER, help="the zoo script's own options")
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help"):  # as the zoo's `train.py --algo`
-        parser.error(f"the zoo script comes first ({' or '.join(SCRIPTS)}): {PROG} train {' '.join(argv)}")
+        script = next((arg for arg in argv if arg in SCRIPTS), "train")
+        options = list(argv)
+        if script in options:
+            options.remove(script)
+        parser.error(
+            f"the zoo script comes first ({' or '.join(SCRIPTS)}): {PROG} {script} {' '.join(options)}"
+        )
     args = parser.parse_args(argv)
     try:
         keep_freed_memory()

@@ -134,3 +134,10 @@ def test_qarl_needs_temperature_views_and_an_observation_temperature_adversary()
     adversary = UACERSAC("MlpPolicy", AdversaryView(task), ent_coef="observation", **TINY)
     with pytest.raises(ValueError, match="no paper performance lower bound for task 'Pendulum'"):
         AdversarialTrainer(protagonist, adversary, method="qarl", n_iterations=1).learn()
+
+
+def test_the_temperature_wrapper_keeps_the_tasks_render_rate() -> None:
+    """Videos of QARL runs play at the task's control rate (CartpoleSwingupSparse: 0.01 s steps)."""
+    wrapped = TemperatureEnv(make_shared_env("CartpoleSwingupSparse"))
+    assert wrapped.metadata["render_fps"] == 100
+    assert wrapped.metadata == wrapped.env.metadata

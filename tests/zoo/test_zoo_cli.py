@@ -235,6 +235,11 @@ def test_options_before_the_script_name_the_command_to_type(capsys: pytest.Captu
         "the zoo script comes first (train or enjoy): python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1"
         in capsys.readouterr().err
     )
+    with pytest.raises(SystemExit):
+        main(["--algo", "uacer_sac", "--env", "Pendulum-v1", "enjoy", "-n", "10"])
+    assert (
+        "python -m sb3_uacer.zoo enjoy --algo uacer_sac --env Pendulum-v1 -n 10\n" in capsys.readouterr().err
+    )
 
 
 def test_the_entry_point_sets_glibcs_malloc_before_the_script(monkeypatch: pytest.MonkeyPatch) -> None:
