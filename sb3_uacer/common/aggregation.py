@@ -17,6 +17,11 @@ import torch as th
 from sb3_uacer.common.registry import resolve
 
 
+def _finite_at_least(value: float, low: float, strict: bool = False) -> bool:
+    """Whether ``value`` is a finite number >= ``low`` (> ``low`` when ``strict``); False for NaN."""
+    return math.isfinite(value) and (value > low if strict else value >= low)
+
+
 def _check_progress(progress: float) -> None:
     if not 0.0 <= progress <= 1.0:
         raise ValueError(f"training progress must lie in [0, 1], got {progress}")
@@ -38,9 +43,9 @@ class ExponentialDecay(BetaSchedule):
     decay: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.beta0 < 0 or self.beta_min < 0:
+        if not (_finite_at_least(self.beta0, 0) and _finite_at_least(self.beta_min, 0)):
             raise ValueError(
-                f"beta0 and beta_min must be >= 0, got beta0={self.beta0}, beta_min={self.beta_min}"
+                f"beta0 and beta_min must be finite and >= 0, got beta0={self.beta0}, beta_min={self.beta_min}"
             )
         if not math.isclose(self.beta0 + self.beta_min, 1.0, abs_tol=1e-9):
             raise ValueError(
@@ -48,8 +53,8 @@ class ExponentialDecay(BetaSchedule):
                 f"beta_min={self.beta_min} = {self.beta0 + self.beta_min}; use aggregation='constant' or "
                 "'linear' for other schedules"
             )
-        if self.decay <= 0:
-            raise ValueError(f"the decay speed lambda must be > 0, got decay={self.decay}")
+        if not _finite_at_least(self.decay, 0, strict=True):
+            raise ValueError(f"the decay speed lambda must be finite and > 0, got decay={self.decay}")
 
     def __call__(self, progress: float) -> float:
         _check_progress(progress)
@@ -63,8 +68,8 @@ class ConstantBeta(BetaSchedule):
     beta: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.beta < 0:
-            raise ValueError(f"beta must be >= 0, got beta={self.beta}")
+        if not _finite_at_least(self.beta, 0):
+            raise ValueError(f"beta must be finite and >= 0, got beta={self.beta}")
 
     def __call__(self, progress: float) -> float:
         _check_progress(progress)
@@ -79,8 +84,8 @@ class LinearBeta(BetaSchedule):
     end: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.start < 0 or self.end < 0:
-            raise ValueError(f"start and end must be >= 0, got start={self.start}, end={self.end}")
+        if not (_finite_at_least(self.start, 0) and _finite_at_least(self.end, 0)):
+            raise ValueError(f"start and end must be finite and >= 0, got start={self.start}, end={self.end}")
 
     def __call__(self, progress: float) -> float:
         _check_progress(progress)

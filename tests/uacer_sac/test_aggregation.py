@@ -83,9 +83,11 @@ def test_instance_passes_through() -> None:
     ("kwargs", "message"),
     [
         (dict(beta0=0.9, beta_min=0.15), r"beta0 \+ beta_min = 1.*beta0=0.9.*1.05"),
-        (dict(beta0=1.2, beta_min=-0.2), r"must be >= 0, got beta0=1.2, beta_min=-0.2"),
-        (dict(decay=0.0), r"lambda must be > 0, got decay=0.0"),
-        (dict(decay=-1.0), r"lambda must be > 0, got decay=-1.0"),
+        (dict(beta0=1.2, beta_min=-0.2), r"must be finite and >= 0, got beta0=1.2, beta_min=-0.2"),
+        (dict(beta0=math.nan, beta_min=0.15), r"must be finite and >= 0, got beta0=nan, beta_min=0.15"),
+        (dict(decay=0.0), r"lambda must be finite and > 0, got decay=0.0"),
+        (dict(decay=-1.0), r"lambda must be finite and > 0, got decay=-1.0"),
+        (dict(decay=math.inf), r"lambda must be finite and > 0, got decay=inf"),
     ],
 )
 def test_bad_tdu_parameters(kwargs: dict, message: str) -> None:
@@ -103,8 +105,12 @@ def test_unknown_aggregation_names_the_allowed_ones() -> None:
 def test_bad_aggregation_kwargs() -> None:
     with pytest.raises(ValueError, match=r"bad aggregation_kwargs \{'bta': 1\} for aggregation 'constant'"):
         make_aggregation("constant", bta=1)
-    with pytest.raises(ValueError, match="beta must be >= 0, got beta=-1"):
+    with pytest.raises(ValueError, match="beta must be finite and >= 0, got beta=-1"):
         make_aggregation("constant", beta=-1)
+    with pytest.raises(ValueError, match="beta must be finite and >= 0, got beta=nan"):
+        make_aggregation("constant", beta=math.nan)
+    with pytest.raises(ValueError, match=r"start and end must be finite and >= 0, got start=1\.0, end=inf"):
+        make_aggregation("linear", end=math.inf)
 
 
 def test_progress_outside_unit_interval() -> None:
