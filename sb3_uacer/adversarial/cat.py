@@ -43,6 +43,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
+from sb3_uacer.common.checks import is_integer
 from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
@@ -294,7 +295,7 @@ class CAT(PlainSAC):
             )
         if not (_is_number(learning_rate) and 0 < learning_rate < math.inf):
             raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        if not is_integer(max_steps) or max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
         if not (_is_number(tolerance) and 0 <= tolerance < math.inf):
             raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
@@ -305,7 +306,7 @@ class CAT(PlainSAC):
             )
         self.radius = radius
         self.learning_rate = learning_rate
-        self.max_steps = max_steps
+        self.max_steps = int(max_steps)
         self.tolerance = tolerance
         self.curriculum = (start, end)
         self.density = check_choice("density", density, DENSITIES)

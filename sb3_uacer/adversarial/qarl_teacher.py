@@ -18,6 +18,8 @@ import numpy as np
 from scipy.optimize import Bounds, NonlinearConstraint, minimize
 from scipy.special import digamma, gammaln, polygamma
 
+from sb3_uacer.common.checks import is_integer
+
 # Paper Table II, "performance lower bound" (the QARL code's comments give other numbers for hopper and
 # cheetah; the paper is the spec here).
 PERFORMANCE_LOWER_BOUNDS: dict[str, float] = {
@@ -135,13 +137,13 @@ class QARLTemperatureTeacher:
         _check_positive("max_kl", max_kl)
         if not np.isfinite(performance_lower_bound):
             raise ValueError(f"performance_lower_bound={performance_lower_bound} must be finite")
-        if isinstance(update_every, bool) or not isinstance(update_every, int) or update_every < 1:
+        if not is_integer(update_every) or update_every < 1:
             raise ValueError(f"update_every={update_every!r} must be an integer >= 1")
         self.performance_lower_bound = float(performance_lower_bound)
         self.target_concentration = float(target_concentration)
         self.rate = float(rate)
         self.max_kl = float(max_kl)
-        self.update_every = update_every
+        self.update_every = int(update_every)
         self._concentration = float(initial_concentration)
         self._alphas: list[float] = []
         self._returns: list[float] = []
@@ -177,7 +179,7 @@ class QARLTemperatureTeacher:
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Draw ``n`` per-episode temperatures from Gamma(k, rate)."""
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
+        if not is_integer(n) or n < 0:
             raise ValueError(f"n={n!r} must be an integer >= 0")
         return rng.gamma(shape=self._concentration, scale=1.0 / self.rate, size=int(n))
 

@@ -17,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from sb3_uacer.common.checks import is_integer
+
 Step = tuple[np.ndarray, float, bool, bool, dict[str, Any]]
 
 
@@ -142,7 +144,7 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
     ) -> None:
         if not (isinstance(max_force, int | float) and math.isfinite(max_force) and max_force >= 0):
             raise ValueError(f"{task_name}: max_force must be a finite number >= 0, got {max_force!r}")
-        if not (isinstance(horizon, int) and horizon >= 1):
+        if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"{task_name}: horizon must be an integer >= 1, got {horizon!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -151,7 +153,7 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
             )
         self.task_name = task_name
         self.max_force = float(max_force)
-        self.horizon = horizon
+        self.horizon = int(horizon)
         self.render_mode = render_mode
         self.protagonist_action_space = protagonist_action_space
         self.adversary_action_space = spaces.Box(-1.0, 1.0, shape=(adversary_dim,), dtype=np.float32)

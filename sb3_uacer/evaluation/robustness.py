@@ -28,6 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
+from sb3_uacer.common.checks import is_integer
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
 
@@ -393,8 +394,11 @@ class RobustnessEvalCallback(EventCallback):
             ("every_iterations", every_iterations),
             ("n_envs", n_envs),
         ):
-            if not (isinstance(value, int) and value >= 1):
+            if not (is_integer(value) and value >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        n_eval_episodes, eval_freq, every_iterations, n_envs = map(
+            int, (n_eval_episodes, eval_freq, every_iterations, n_envs)
+        )
         self.eval_env = ProtagonistView(eval_env) if isinstance(eval_env, str) else eval_env
         view = self.eval_env.unwrapped
         if not isinstance(view, ProtagonistView):

@@ -37,6 +37,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.adversarial.callbacks import PhaseCallback
+from sb3_uacer.common.checks import is_integer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, ProtagonistView
 from sb3_uacer.uacer_sac import UACERSAC
 
@@ -159,8 +160,9 @@ def train_worst_case_adversary(
     The protagonist is only asked for actions (sampled, unless ``deterministic_protagonist``): its
     parameters, buffer and counters are untouched. ``make_adversary=None``: ``default_adversary``.
     """
-    if isinstance(n_iterations, bool) or not isinstance(n_iterations, int) or n_iterations < 1:
+    if not is_integer(n_iterations) or n_iterations < 1:
         raise ValueError(f"n_iterations (M) must be an integer >= 1, got {n_iterations!r}")
+    n_iterations = int(n_iterations)
     env = AdversaryView(task, opponent=protagonist, deterministic=deterministic_protagonist, **task_overrides)
     adversary = make_adversary(env) if make_adversary is not None else default_adversary(env, seed)
     n_episodes = n_iterations * episodes_per_iteration

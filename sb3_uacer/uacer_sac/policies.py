@@ -20,6 +20,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor
 from torch import nn
 
+from sb3_uacer.common.checks import is_integer
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.common.torch_layers import (
     EnsembleMLP,
@@ -146,10 +147,11 @@ class UACERPolicy(ActorChoicePolicy):
         actor_optimizer_class: type[th.optim.Optimizer] | None = None,
         actor_optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        if isinstance(n_critics, bool) or not isinstance(n_critics, int) or n_critics < 2:
+        if not is_integer(n_critics) or n_critics < 2:
             raise ValueError(
                 f"n_critics must be an integer >= 2 (the ensemble std needs two critics), got {n_critics!r}"
             )
+        n_critics = int(n_critics)
         if not isinstance(diversity, bool):
             raise ValueError(f"diversity must be True or False, got {diversity!r}")
         if net_arch is None:
