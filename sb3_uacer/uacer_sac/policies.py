@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 import warnings
 from typing import Any
 
@@ -154,6 +156,10 @@ class UACERPolicy(ActorChoicePolicy):
         n_critics = int(n_critics)
         if not isinstance(diversity, bool):
             raise ValueError(f"diversity must be True or False, got {diversity!r}")
+        if isinstance(init_noise, bool) or not (
+            isinstance(init_noise, numbers.Real) and 0 <= init_noise < math.inf
+        ):
+            raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
         if net_arch is None:
             net_arch = list(DEFAULT_NET_ARCH)
         _, critic_arch = get_actor_critic_arch(net_arch)
@@ -171,9 +177,9 @@ class UACERPolicy(ActorChoicePolicy):
             optimizer_kwargs = {"fused": True} if optimizer_class is th.optim.Adam else {}
         # Plain attributes may be set before nn.Module.__init__; make_critic (called from the
         # parent constructor) needs them.
-        self.diversity = diversity
-        self._critic_activations = critic_activations
-        self.init_noise = init_noise
+        self.diversity: bool = diversity
+        self._critic_activations: list[list[str]] | None = critic_activations
+        self.init_noise: float = float(init_noise)
         super().__init__(
             observation_space,
             action_space,

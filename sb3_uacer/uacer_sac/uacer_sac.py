@@ -160,6 +160,8 @@ class UACERSAC(SAC):
         )
         if actor_learning_starts < 0:
             raise ValueError(f"actor_learning_starts must be >= 0, got {actor_learning_starts}")
+        if not isinstance(uniform_warmup, bool):
+            raise ValueError(f"uniform_warmup must be True or False, got {uniform_warmup!r}")
         self.qf_learning_rate = qf_learning_rate
         self.uniform_warmup = uniform_warmup
         self.actor_learning_starts = actor_learning_starts

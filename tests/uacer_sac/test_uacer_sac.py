@@ -257,6 +257,11 @@ def test_bad_input_gets_clear_errors() -> None:
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, critic_activations=[["relu"], ["gelu"]]))
     with pytest.raises(ValueError, match=r"diversity must be True or False, got 'yes'"):
         make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, diversity="yes"))
+    for noise in (-1.0, math.nan, True):
+        with pytest.raises(ValueError, match=rf"init_noise must be a finite number >= 0, got {noise!r}"):
+            make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, init_noise=noise))
+    with pytest.raises(ValueError, match=r"uniform_warmup must be True or False, got 'no'"):
+        make_model(uniform_warmup="no")
     with pytest.raises(ValueError, match=r"qf_learning_rate must be >= 0, got -0.001 at the start"):
         make_model(qf_learning_rate=-1e-3)
     with pytest.raises(ValueError, match=r"ent_coef_learning_rate must be >= 0, got -1.0 at the start"):
