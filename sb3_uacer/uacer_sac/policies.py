@@ -39,9 +39,11 @@ class EnsembleCritic(BaseModel):
     """K soft-Q critics ``Q_k(s, a)`` as one vectorized module (see ``EnsembleMLP``).
 
     Unlike SB3's ``ContinuousCritic``, which returns a tuple of ``(batch, 1)`` tensors, the
-    forward pass returns one ``(K, batch)`` tensor, the input of an ensemble aggregation. The K
-    members are heads on one features extractor, evaluated once per forward pass (SB3's
-    ``ContinuousCritic`` gives each of its critics the same features too).
+    forward pass returns one ``(K, batch)`` tensor, the input of an ensemble aggregation (so at
+    K = 2 ``q1, q2 = critic(obs, actions)`` unpacks two ``(batch,)`` rows). ``q1_forward`` is
+    SB3's: the first critic's values, ``(batch, 1)``. The K members are heads on one features
+    extractor, evaluated once per forward pass (SB3's ``ContinuousCritic`` gives each of its
+    critics the same features too).
 
     :param n_critics: K, at least 2 (the ensemble std needs two members)
     :param activations: per critic, one activation name per hidden layer; ``None``: ``activation_fn``
@@ -96,6 +98,11 @@ class EnsembleCritic(BaseModel):
         ):
             features = self.extract_features(obs, self.features_extractor)
         return self.q_networks(th.cat([features, actions], dim=1), detach_weights=detach_weights)
+
+    def q1_forward(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """The first critic's values, shape ``(batch, 1)``, as SB3's ``ContinuousCritic.q1_forward``
+        (all K are computed: the members share each batched matmul)."""
+        return self(obs, actions)[0].unsqueeze(-1)
 
 
 class UACERPolicy(ActorChoicePolicy):

@@ -305,6 +305,14 @@ def test_actor_learning_starts_delays_actor_and_temperature() -> None:
         make_model(actor_learning_starts=-1)
 
 
+def test_q1_forward_is_the_first_critic_as_in_sb3() -> None:
+    model = make_model()
+    obs, actions = th.randn(7, 3), th.rand(7, 1) * 2 - 1
+    q1 = model.critic.q1_forward(obs, actions)
+    assert q1.shape == SAC("MlpPolicy", "Pendulum-v1").critic.q1_forward(obs, actions).shape == (7, 1)
+    th.testing.assert_close(q1[:, 0], model.critic(obs, actions)[0])
+
+
 def test_weights_copied_into_another_model_bring_their_critics_activations(tmp_path: Path) -> None:
     trained, fresh = make_model(seed=0), make_model(seed=1)
     trained.learn(64)
