@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_uacer.common.checks import is_integer
 from sb3_uacer.common.registry import check_choice
 from sb3_uacer.evaluation.metrics import MeanSE, mean_se, training_stability
 from sb3_uacer.evaluation.robustness import RobustnessRecord, load_robustness_record
@@ -119,7 +120,7 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
                 f"{path / CONFIG_FILE}: {key} {config[key]!r} differs from the folder's {expected!r}"
             )
     n_critics = config.get("n_critics")
-    if n_critics is not None and not isinstance(n_critics, int):
+    if n_critics is not None and not is_integer(n_critics):
         notes.append(f"{path / CONFIG_FILE}: n_critics {n_critics!r} is not an integer; ignored")
         n_critics = None
     if record is None and worst_case_return is None:

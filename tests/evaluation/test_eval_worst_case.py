@@ -84,6 +84,12 @@ def test_bad_input() -> None:
     protagonist = tiny_protagonist()
     with pytest.raises(ValueError, match=r"n_iterations \(M\) must be an integer >= 1, got 0"):
         train_worst_case_adversary(protagonist, "Pendulum", 0)
+    with pytest.raises(ValueError, match=r"episodes_per_iteration must be an integer >= 1, got 2.5"):
+        train_worst_case_adversary(protagonist, "Pendulum", 1, episodes_per_iteration=2.5)
+    with pytest.raises(ValueError, match=r"n_eval_episodes must be an integer >= 1, got 0"):
+        worst_case_evaluation(protagonist, "Pendulum", 1, n_eval_episodes=0)
+    with pytest.raises(ValueError, match=r"n_episodes must be an integer >= 1, got True"):
+        evaluate_against(protagonist, "Pendulum", n_episodes=True)
     with pytest.raises(ValueError, match="the protagonist observes"):
         evaluate_against(protagonist, "InvertedPendulum")
 
