@@ -6,10 +6,11 @@ temperature is appended to both agents' observations (``TemperatureEnv``) and is
 per-sample entropy coefficient (``UACERSAC(ent_coef="observation")``, or SB3's ``SAC`` with
 ``ObservationTemperaturePolicy``). After each phase, the adversary's as well as the protagonist's,
 the pairs (temperature, discounted protagonist return) go to the teacher, which moves k towards
-1 every 30 records when the protagonist is good enough (see ``QARLTemperatureTeacher``). As in the
-reference experiment (``qarl_experiment.py`` of AryamanReddi99/quantal-adversarial-rl, whose teacher
-buffer collects both phases' episodes), that is 10 records per iteration at 5 + 5 episodes, so k
-can move after iterations 3, 6, 9, ... In the adversary's phase the protagonist's return is summed
+1 once 30 records are pending at the end of an iteration, on all of them, when the protagonist is
+good enough (see ``QARLTemperatureTeacher``). As in the reference experiment (``qarl_experiment.py``
+of AryamanReddi99/quantal-adversarial-rl, whose teacher buffer collects both phases' episodes and is
+read after each iteration), that is 10 records per iteration at 5 + 5 episodes, so k can move after
+iterations 3, 6, 9, ...; at 4 + 4 episodes the first update takes the 32 records of 4 iterations. In the adversary's phase the protagonist's return is summed
 from the shared task reward ``r`` (the trainer's ``PhaseCallback``), not from the adversary's ``-r``.
 """
 
@@ -60,6 +61,7 @@ class QARL(RARL):
         self.teacher: QARLTemperatureTeacher | None = None
         self.rng: np.random.Generator | None = None
         self.temperatures: list[float] = []
+        self._last_phase: Phase | None = None  # the teacher's update waits for the iteration's end
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         # QARL needs an adversary, which the trainer checked (with its view) before any hook runs
@@ -96,7 +98,9 @@ class QARL(RARL):
     def phases(self, trainer: AdversarialTrainer, iteration: int) -> list[Phase]:
         assert self.teacher is not None and self.rng is not None, "setup() comes first"
         self.temperatures = self.teacher.sample(trainer.episodes_per_agent, self.rng).tolist()
-        return super().phases(trainer, iteration)
+        phases = super().phases(trainer, iteration)
+        self._last_phase = phases[-1]
+        return phases
 
     def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
         view = trainer.protagonist_view if phase.agent == "protagonist" else trainer.adversary_view
@@ -113,9 +117,10 @@ class QARL(RARL):
     ) -> None:
         assert self.teacher is not None, "setup() comes first"
         for temperature, discounted_return in zip(self.temperatures, discounted_returns, strict=True):
-            update = self.teacher.record(temperature, discounted_return)
-            if update is not None:
-                trainer.protagonist.logger.record("qarl/teacher_status", update.status)
+            self.teacher.record(temperature, discounted_return, update=False)
+        update = self.teacher.update_if_due() if phase is self._last_phase else None
+        if update is not None:
+            trainer.protagonist.logger.record("qarl/teacher_status", update.status)
         trainer.protagonist.logger.record("qarl/concentration", self.teacher.concentration)
         trainer.protagonist.logger.record("qarl/mean_temperature", self.teacher.mean_temperature)
 

@@ -104,8 +104,10 @@ class QARLTemperatureTeacher:
     that does not bind: 43.314, not the exact 43.294), and that is the reference's curriculum; the exact
     boundary solution reaches k* one update earlier. An answer the optimiser reports as a success is
     taken as it is; one it does not is taken only if it meets both constraints (and the bounds, if
-    given) and is closer to k* than k_old. Otherwise, or if the optimiser raises, or if its answer is
-    not a finite k > 0 (a Gamma needs one), k stays. The importance ratio is computed in log space (the
+    given) and is closer to k* than k_old (**[choice]**: the reference's check there compares the
+    objective with its (value, gradient) pair and raises). Otherwise, or if the optimiser raises a
+    numerical error, or if its answer is not a finite k > 0 (a Gamma needs one), k stays. Other
+    errors propagate (**[choice]**: the reference keeps k on any exception, which would hide a bug). The importance ratio is computed in log space (the
     -rate * alpha terms cancel for equal rates) and the weighted mean with the largest log ratio
     factored out, as in log-sum-exp.
 
@@ -183,12 +185,17 @@ class QARLTemperatureTeacher:
             raise ValueError(f"n={n!r} must be an integer >= 0")
         return rng.gamma(shape=self._concentration, scale=1.0 / self.rate, size=int(n))
 
-    def record(self, alpha: float, discounted_return: float) -> TeacherUpdate | None:
-        """Store one episode; every ``update_every``-th record attempts the update and returns its outcome."""
+    def record(self, alpha: float, discounted_return: float, update: bool = True) -> TeacherUpdate | None:
+        """Store one episode; with ``update``, every ``update_every``-th record attempts the update and
+        returns its outcome (``update=False`` leaves the attempt to ``update_if_due``)."""
         alpha, discounted_return = _check_record(alpha, discounted_return)
         self._alphas.append(alpha)
         self._returns.append(discounted_return)
         self.num_records += 1
+        return self.update_if_due() if update else None
+
+    def update_if_due(self) -> TeacherUpdate | None:
+        """Attempt the update on all pending records once they are at least ``update_every``."""
         if len(self._alphas) < self.update_every:
             return None
         return self._update()

@@ -311,8 +311,9 @@ class EnsembleMLP(nn.Module):
         weights copied into another ensemble compute what they computed."""
         key = prefix + "activation_codes"
         saved = state_dict.get(key)
+        # codes of another shape come with weights of other shapes, which torch reports
         if saved is not None and saved.shape == self.activation_codes.shape and saved.numel():
-            shared = bool((saved == -1).all())  # else torch reports the other shape
+            shared = bool((saved == -1).all())
             if not shared and not bool(((saved >= 0) & (saved < len(ACTIVATIONS))).all()):
                 raise ValueError(
                     f"{key} must be -1 everywhere or indices into {list(ACTIVATIONS)}, got {saved.tolist()}"

@@ -141,3 +141,13 @@ def test_the_temperature_wrapper_keeps_the_tasks_render_rate() -> None:
     wrapped = TemperatureEnv(make_shared_env("CartpoleSwingupSparse"))
     assert wrapped.metadata["render_fps"] == 100
     assert wrapped.metadata == wrapped.env.metadata
+
+
+def test_the_teacher_updates_at_the_end_of_an_iteration_on_all_pending_records() -> None:
+    """As the reference's buffer, read after each iteration: at 3 + 3 episodes and update_every=4 the
+    first attempt takes iteration 1's 6 records (not 4 of them in the middle of the protagonist's phase)."""
+    trainer = qarl_trainer(n_iterations=1)
+    trainer.episodes_per_agent = 3
+    trainer.learn()
+    teacher = trainer.method.teacher
+    assert (teacher.num_records, teacher.num_update_attempts, teacher.num_pending) == (6, 1, 0)
