@@ -43,10 +43,12 @@ threads_per_run: 1
 # bf16 matmuls for every agent (benchmarks/throughput.md: K = 5 at 1.9x SB3's SAC on one thread of a
 # CPU with AMX, against 1.15x in fp32). On a CPU or GPU without native bf16 the runs refuse to start
 # with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
-# The robustness sweeps use the reference perturbation protocol (see the header) and run a grid row
-# (11 episodes) in lockstep, ~3x faster for ~120 MB (benchmarks/sweep_throughput.md).
+# The robustness sweeps use the reference perturbation protocol (see the header), seed each sweep's
+# episodes apart (evaluation.episode_seeds: per_sweep, from the run's seed and the iteration: the QARL
+# code's evaluations draw fresh episodes, and Table III's stability metric counts their noise) and run
+# a grid row (11 episodes) in lockstep, ~3x faster for ~120 MB (benchmarks/sweep_throughput.md).
 # A checkpoint every 5 iterations, after each robustness evaluation: the two models (~13 MB each,
 # written whole) are most of a checkpoint, ~5 GB per run if written every iteration, ~1 GB so;
 # a crashed run redoes at most 4 iterations (benchmarks/checkpoint_cost.md).
 params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference",
-         "evaluation.n_envs:11", "checkpoint_every:5"]
+         "evaluation.episode_seeds:per_sweep", "evaluation.n_envs:11", "checkpoint_every:5"]

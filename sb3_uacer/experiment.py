@@ -76,6 +76,7 @@ EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "deterministic": bool,
     "protocol": str,
     "n_envs": int,
+    "episode_seeds": str,
 }
 DEFAULTS: dict[str, Any] = {
     "method_kwargs": {},
@@ -300,8 +301,10 @@ def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: 
     return Path(log_folder) / task / config["label"] / f"seed_{seed}"
 
 
-def _callbacks(task: str, config: dict[str, Any], folder: Path) -> list:
+def _callbacks(task: str, config: dict[str, Any], folder: Path, seed: int) -> list:
     evaluation = {"every_iterations": 5, "n_eval_episodes": 1, "deterministic": False, **config["evaluation"]}
+    if evaluation.get("episode_seeds") == "per_sweep":  # each run its own episodes ("fixed": seed 0 for all)
+        evaluation["seed"] = seed
     eval_env = ProtagonistView(task_env(task, config))
     try:  # a resumed run's record holds another protocol
         robustness = RobustnessEvalCallback(
@@ -434,7 +437,7 @@ def train(
         config["n_iterations"] = n_iterations
     folder = run_folder(log_folder, task, config, seed)
     checkpoint = folder / "checkpoint"
-    callbacks = _callbacks(task, config, folder)
+    callbacks = _callbacks(task, config, folder, seed)
     options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
     if resume:
         if not (checkpoint / "LATEST").is_file():

@@ -468,3 +468,27 @@ def test_the_worst_case_adversary_has_the_runs_adversary_settings_and_a_learned_
     assert adversary.policy.net_arch == [64, 64] and adversary.critic.n_critics == 2
     assert adversary.learning_rate == pytest.approx(1e-3) and adversary.log_ent_coef is not None
     assert not adversary.temperature_from_observation and adversary.seed == 20_003
+
+
+def test_per_sweep_episode_seeds_come_from_the_runs_seed(tmp_path: Path) -> None:
+    config = "zoo_configs/adversarial/sac.yml"
+    for seed, params in ((3, ["evaluation.episode_seeds:per_sweep"]), (4, [])):
+        experiment.train(
+            config,
+            "Pendulum",
+            seed,
+            n_iterations=1,
+            log_folder=tmp_path,
+            params=[*TINY, *params],
+            progress_bar=False,
+        )
+    per_sweep = load_robustness_record(tmp_path / "Pendulum" / "sac" / "seed_3" / "robustness.npz")
+    fixed = load_robustness_record(tmp_path / "Pendulum" / "sac" / "seed_4" / "robustness.npz")
+    assert (per_sweep.episode_seeds, per_sweep.seed) == ("per_sweep", 3)
+    assert (fixed.episode_seeds, fixed.seed) == ("fixed", 0)  # every run's sweeps: the same episodes
+    with pytest.raises(
+        experiment.ConfigError, match=r"evaluation: episode_seeds must be one of 'fixed', 'per_sweep'"
+    ):
+        experiment.train(
+            config, "Pendulum", 5, log_folder=tmp_path, params=[*TINY, "evaluation.episode_seeds:x"]
+        )

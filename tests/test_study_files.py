@@ -35,6 +35,7 @@ def test_the_paper_study_runs_at_the_paper_budget() -> None:
         "protagonist.precision:bf16",
         "adversary.precision:bf16",
         "evaluation.protocol:reference",
+        "evaluation.episode_seeds:per_sweep",
         "evaluation.n_envs:11",
         "checkpoint_every:5",
     )
@@ -51,6 +52,7 @@ def test_the_paper_studies_sweep_with_the_reference_protocol_a_row_at_a_time_and
     run = load_study(path).runs[0]
     config = experiment.load_config(run.config, run.task, list(run.params))
     assert config["evaluation"]["protocol"] == "reference" and config["evaluation"]["n_envs"] == 11
+    assert config["evaluation"]["episode_seeds"] == "per_sweep"
     assert config["checkpoint_every"] == config["evaluation"]["every_iterations"] == 5
 
 

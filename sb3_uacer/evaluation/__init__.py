@@ -14,6 +14,7 @@ from sb3_uacer.evaluation.robustness import (
     episode_seed,
     evaluate_robustness,
     load_robustness_record,
+    sweep_seed,
 )
 from sb3_uacer.evaluation.tables import latex_table, markdown_table, rank_marks
 from sb3_uacer.evaluation.worst_case import (
@@ -39,6 +40,7 @@ __all__ = [
     "mean_se",
     "rank_marks",
     "stability_over_seeds",
+    "sweep_seed",
     "train_worst_case_adversary",
     "training_stability",
     "worst_case_evaluation",

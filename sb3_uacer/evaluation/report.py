@@ -25,8 +25,8 @@ tables (each ``.md`` and ``.tex``); ``summary.json`` (every number, per task and
 with too few evaluations, an unreadable file, no matplotlib for the figures) leave a note and skip only
 what they affect. Results measured differently are refused, naming the difference: worst-case returns
 of different protocols (attacker, M, episodes, deterministic; not the per-run seed), and robustness
-records with different episodes per point, action choice or perturbation protocol (or, within a task,
-grid). Sweeps that ran different numbers of episodes in lockstep (``n_envs``) share a table: their noise
+records with different episodes per point, action choice, perturbation protocol or episode seeding
+(``episode_seeds``: the training-stability metric depends on it) (or, within a task, grid). Sweeps that ran different numbers of episodes in lockstep (``n_envs``) share a table: their noise
 and rounding differ, not their distribution.
 """
 
@@ -173,6 +173,7 @@ def _record_protocol(record: RobustnessRecord) -> dict[str, Any]:
         "n_eval_episodes": record.n_eval_episodes,
         "deterministic": record.deterministic,
         "protocol": record.protocol,
+        "episode_seeds": record.episode_seeds,
     }
 
 

@@ -29,6 +29,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
 from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.registry import check_choice
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
 
@@ -36,13 +37,27 @@ Model = BaseAlgorithm | BasePolicy
 _RECORD_VERSION = 1
 
 
+EPISODE_SEEDS = ("fixed", "per_sweep")
+"""How a run's sweeps seed their episodes: the same base seed for every sweep, or one per sweep."""
+
+
 def episode_seed(seed: int, point: int, episode: int, n_eval_episodes: int) -> int:
     """The seed of ``episode`` at grid ``point`` (its row-major index): env reset and torch both get it.
 
-    Every sweep reuses the same seeds, so successive evaluations differ only through the policy (common
-    random numbers make the robustness curve less noisy), and any point can be re-run on its own.
+    With ``episode_seeds="fixed"`` every sweep reuses the same seeds, so successive evaluations differ
+    only through the policy (common random numbers make the robustness curve less noisy), and any point
+    can be re-run on its own.
     """
     return seed + point * n_eval_episodes + episode
+
+
+def sweep_seed(seed: int, episode_seeds: str, when: int) -> int:
+    """The base seed of the sweep made at iteration (or timestep) ``when``: ``seed`` itself when
+    ``"fixed"``, else one drawn from ``(seed, when)``, so each sweep's episodes are independent of the
+    others' (as the QARL code's unseeded evaluations) and a resumed run repeats its own."""
+    if check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS) == "fixed":
+        return seed
+    return int(np.random.SeedSequence([seed, when]).generate_state(1)[0])
 
 
 def _forked_rng(device: torch.device) -> contextlib.AbstractContextManager[None]:
@@ -178,6 +193,8 @@ class RobustnessRecord:
         before it existed are ``"physical"``.
     :param n_envs: how many episodes each sweep ran in lockstep (:func:`evaluate_robustness`); records
         written before it existed ran one.
+    :param episode_seeds: how the sweeps were seeded (:func:`sweep_seed`); records written before it
+        existed are ``"fixed"``.
     """
 
     grid: RobustnessGrid
@@ -191,6 +208,7 @@ class RobustnessRecord:
     sweep_seconds: np.ndarray
     protocol: str = "physical"
     n_envs: int = 1
+    episode_seeds: str = "fixed"
 
     @classmethod
     def empty(
@@ -201,6 +219,7 @@ class RobustnessRecord:
         seed: int,
         protocol: str = "physical",
         n_envs: int = 1,
+        episode_seeds: str = "fixed",
     ) -> RobustnessRecord:
         return cls(
             grid,
@@ -214,6 +233,7 @@ class RobustnessRecord:
             sweep_seconds=np.empty(0, dtype=np.float64),
             protocol=protocol,
             n_envs=n_envs,
+            episode_seeds=episode_seeds,
         )
 
     def __len__(self) -> int:
@@ -257,7 +277,15 @@ class RobustnessRecord:
         return self._protocol_fields() == other._protocol_fields()
 
     def _protocol_fields(self) -> tuple[Any, ...]:
-        return self.grid, self.n_eval_episodes, self.deterministic, self.seed, self.protocol, self.n_envs
+        return (
+            self.grid,
+            self.n_eval_episodes,
+            self.deterministic,
+            self.seed,
+            self.protocol,
+            self.n_envs,
+            self.episode_seeds,
+        )
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the record as ``.npz`` atomically (a temporary file, then ``os.replace``): a crash leaves
@@ -284,6 +312,7 @@ class RobustnessRecord:
                     sweep_seconds=self.sweep_seconds,
                     protocol=self.protocol,
                     n_envs=self.n_envs,
+                    episode_seeds=self.episode_seeds,
                 )
                 file.flush()
                 os.fsync(file.fileno())
@@ -318,6 +347,7 @@ def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
             sweep_seconds=data["sweep_seconds"],
             protocol=str(data["protocol"]) if "protocol" in data else "physical",
             n_envs=int(data["n_envs"]) if "n_envs" in data else 1,
+            episode_seeds=str(data["episode_seeds"]) if "episode_seeds" in data else "fixed",
         )
 
 
@@ -359,7 +389,7 @@ class RobustnessEvalCallback(EventCallback):
     :param eval_freq: SB3 mode: evaluate every ``eval_freq`` calls of the callback.
     :param every_iterations: trainer mode: evaluate every ``every_iterations`` iterations (the paper: 5).
     :param deterministic: act with the policy's mean action; QARL's evaluation acts stochastically.
-    :param seed: base seed of every sweep (see :func:`episode_seed`).
+    :param seed: base seed of the sweeps (see :func:`episode_seed`).
     :param protocol: how the grid's values are written: ``"physical"`` (MuJoCo's derived constants
         recomputed, the default) or ``"reference"`` (the entries alone, as the papers' code; see
         :func:`~sb3_uacer.envs.perturb`).
@@ -370,6 +400,10 @@ class RobustnessEvalCallback(EventCallback):
     :param record_path: the ``.npz`` file that keeps every evaluation; None keeps them in memory only.
     :param callback_after_eval: an SB3 callback to run after each evaluation; it can stop training.
     :param verbose: 1 prints each evaluation.
+    :param episode_seeds: ``"fixed"`` (the default): every sweep seeds its episodes from ``seed``, so
+        the curve compares the same episodes; ``"per_sweep"``: each sweep from ``(seed, iteration)``
+        (the timestep count in SB3 mode), independent draws as in the QARL code's evaluations, which
+        keeps evaluation noise in the training-stability metric (see :func:`sweep_seed`).
     """
 
     def __init__(
@@ -386,6 +420,7 @@ class RobustnessEvalCallback(EventCallback):
         record_path: str | os.PathLike[str] | None = None,
         callback_after_eval: BaseCallback | None = None,
         verbose: int = 0,
+        episode_seeds: str = "fixed",
     ) -> None:
         super().__init__(callback_after_eval, verbose=verbose)
         for name, value in (
@@ -430,10 +465,11 @@ class RobustnessEvalCallback(EventCallback):
         self.deterministic = deterministic
         self.seed = seed
         self.protocol = check_protocol(protocol)
+        self.episode_seeds = check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS)
         self.eval_envs = [self.eval_env, *(copy.deepcopy(self.eval_env) for _ in range(n_envs - 1))]
         self.record_path = None if record_path is None else Path(record_path)
         self.record = RobustnessRecord.empty(
-            self.grid, n_eval_episodes, deterministic, seed, protocol, n_envs
+            self.grid, n_eval_episodes, deterministic, seed, protocol, n_envs, episode_seeds
         )
         if self.record_path is not None and self.record_path.exists():
             self.record = self._resumed_record(self.record_path)
@@ -448,7 +484,7 @@ class RobustnessEvalCallback(EventCallback):
             raise ValueError(
                 f"{path} holds evaluations of another protocol (grid {record.grid}, "
                 f"{record.n_eval_episodes} episodes, deterministic={record.deterministic}, seed {record.seed}, "
-                f"protocol {record.protocol!r}, n_envs {record.n_envs}); "
+                f"protocol {record.protocol!r}, n_envs {record.n_envs}, episode_seeds {record.episode_seeds!r}); "
                 "pass the same settings to continue it, or another record_path"
             )
         return record
@@ -495,7 +531,9 @@ class RobustnessEvalCallback(EventCallback):
             self.grid,
             self.n_eval_episodes,
             self.deterministic,
-            self.seed,
+            sweep_seed(
+                self.seed, self.episode_seeds, self.model.num_timesteps if iteration is None else iteration
+            ),
             self.protocol,
         )
         self.num_timesteps = self.model.num_timesteps

@@ -191,6 +191,12 @@ def test_the_report_refuses_worst_case_results_of_different_protocols(tmp_path):
         match=r"robustness records of different protocols .* differ in protocol 'reference' vs 'physical'",
     ):
         report(root, tmp_path / "out")
+    record = RobustnessRecord.empty(GRID, 1, False, 0, episode_seeds="per_sweep").append(
+        5, 100, np.ones((2, 2, 1)), 0.1
+    )
+    record.save(root / "Pendulum" / "QARL" / "seed_0" / "robustness.npz")
+    with pytest.raises(ValueError, match=r"differ in episode_seeds 'per_sweep' vs 'fixed'"):
+        report(root, tmp_path / "out")
 
 
 def test_the_report_refuses_records_of_one_task_over_different_grids(tmp_path):

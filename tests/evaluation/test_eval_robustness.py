@@ -17,6 +17,7 @@ from sb3_uacer.evaluation import (
     RobustnessRecord,
     evaluate_robustness,
     load_robustness_record,
+    sweep_seed,
 )
 from sb3_uacer.evaluation import robustness as robustness_module
 
@@ -477,9 +478,40 @@ def test_a_record_written_before_n_envs_existed_ran_one_env(pendulum_view, small
     record = RobustnessRecord.empty(small_grid, 1, False, 0, n_envs=4).append(2, 20, np.ones((2, 2, 1)), 0.1)
     record.save(tmp_path / "new.npz")
     with np.load(tmp_path / "new.npz") as data:
-        older = {key: data[key] for key in data.files if key not in ("n_envs", "protocol")}
+        older = {key: data[key] for key in data.files if key not in ("n_envs", "protocol", "episode_seeds")}
     np.savez(tmp_path / "old.npz", **older)
     old = load_robustness_record(tmp_path / "old.npz")
-    assert (old.n_envs, old.protocol) == (1, "physical")
+    assert (old.n_envs, old.protocol, old.episode_seeds) == (1, "physical", "fixed")
     assert old.same_protocol(RobustnessRecord.empty(small_grid, 1, False, 0))
     assert load_robustness_record(tmp_path / "new.npz").n_envs == 4
+
+
+def test_sweep_seeds_are_fixed_or_drawn_per_sweep_from_the_seed_and_the_iteration() -> None:
+    assert sweep_seed(7, "fixed", 5) == sweep_seed(7, "fixed", 10) == 7
+    drawn = {sweep_seed(seed, "per_sweep", when) for seed in (0, 1) for when in (5, 10)}
+    assert len(drawn) == 4  # independent across sweeps and across runs
+    assert sweep_seed(0, "per_sweep", 5) == int(np.random.SeedSequence([0, 5]).generate_state(1)[0])
+    with pytest.raises(ValueError, match=r"episode_seeds must be one of 'fixed', 'per_sweep', got 'fresh'"):
+        sweep_seed(0, "fresh", 5)
+
+
+def test_per_sweep_seeds_give_each_sweep_its_own_episodes(make_model, pendulum_view, small_grid, tmp_path):
+    model, _ = make_model()
+    trainer = FakeTrainer(model, n_iterations=2)
+    path = tmp_path / "robustness.npz"
+    callback = RobustnessEvalCallback(
+        pendulum_view(), small_grid, every_iterations=1, seed=3, episode_seeds="per_sweep", record_path=path
+    )
+    callback.on_trainer_start(trainer)
+    for iteration in (1, 2):
+        callback.on_iteration_end(trainer, iteration)  # the same policy twice: only the seeds differ
+        np.testing.assert_array_equal(
+            callback.record.returns[-1],
+            hand_run(model, pendulum_view(), small_grid, 1, sweep_seed(3, "per_sweep", iteration)),
+        )
+    assert not np.array_equal(callback.record.returns[0], callback.record.returns[1])
+    assert load_robustness_record(path).episode_seeds == "per_sweep"
+    with pytest.raises(ValueError, match=r"another protocol .* episode_seeds 'per_sweep'"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, seed=3, record_path=path)
+    with pytest.raises(ValueError, match=r"episode_seeds must be one of 'fixed', 'per_sweep', got 'x'"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, episode_seeds="x")
