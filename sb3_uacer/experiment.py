@@ -26,6 +26,7 @@ import ast
 import copy
 import inspect
 import json
+import os
 import re
 import shlex
 import sys
@@ -473,6 +474,8 @@ def train(
         handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
     with trainer:
         trainer.learn()
-    for agent, model in trainer.models.items():
-        model.save(folder / f"{agent}.zip")
+    for agent, model in trainer.models.items():  # whole or not at all: a finished run is one with both
+        partial = folder / f".{agent}.partial.zip"
+        model.save(partial)
+        os.replace(partial, folder / f"{agent}.zip")
     return trainer, folder

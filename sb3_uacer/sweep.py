@@ -36,10 +36,11 @@ resume from it, and a folder without a checkpoint (a run killed or failed in its
 emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
 failed runs. Run one sweep per output folder at a time.
 
-Ctrl-C or SIGTERM (a scheduler) stops the sweep with exit status 130 and its runs' processes with it:
-each unwinds (a checkpoint being written is discarded, the previous one stays) and ends its sweep.log
-with "stopped by SIGTERM" (or SIGINT). A run's process that gets such a signal on its own is a failed
-run, "the run's process was stopped by SIGTERM".
+Ctrl-C or SIGTERM (a scheduler) stops a local sweep with exit status 130 and its runs' processes with
+it: each unwinds (a checkpoint or final model being written is discarded, the previous checkpoint
+stays) and ends its sweep.log with "stopped by SIGTERM" (or SIGINT); one still running after 30 s is
+killed. A run's process that gets such a signal on its own is a failed run, "the run's process was
+stopped by SIGTERM". On Ray the interrupted runs' tasks are cancelled (their workers killed).
 
 With ``--ray [ADDRESS]`` each run is a Ray task holding threads_per_run CPUs (default 1) and
 ``--gpus-per-run`` GPUs (default 0: the run sees no GPU) on the cluster at ADDRESS (``auto``,
@@ -64,6 +65,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections import Counter
@@ -392,21 +394,22 @@ def train_run(run: Run, threads: int) -> str | None:
         print(f" {shlex.join(args)}", flush=True)
         sys.argv = ["sb3_uacer", *args]  # train() records the equivalent command in command.txt
         try:
-            experiment.train(
-                run.config,
-                run.task,
-                run.seed,
-                run.n_iterations,
-                run.output,
-                run.device,
-                list(run.params),
-                resume=action == "resume",
-                progress_bar=False,
-            )
-        except Exception as error:
-            traceback.print_exc()
-            return _one_line(error)
-        except RunStopped as stop:
+            try:
+                experiment.train(
+                    run.config,
+                    run.task,
+                    run.seed,
+                    run.n_iterations,
+                    run.output,
+                    run.device,
+                    list(run.params),
+                    resume=action == "resume",
+                    progress_bar=False,
+                )
+            except Exception as error:
+                traceback.print_exc()
+                return _one_line(error)
+        except RunStopped as stop:  # also when it came while the traceback was printed
             print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} stopped by {stop}", flush=True)
             raise
         finally:
@@ -520,14 +523,29 @@ def run_local(
                 results[run] = error
                 progress.ended(run, error)
     finally:
-        for process, _, _ in active.values():  # interrupted: the checkpoints stay for a resume
-            process.terminate()
-        for process, _, _ in active.values():
-            process.join(STOP_SECONDS)
-            if process.exitcode is None:  # still unwinding: stuck in a long native call
-                process.kill()
-                process.join()
+        with _signals_deferred():  # a second Ctrl-C must not leave a stuck run behind
+            for process, _, _ in active.values():  # interrupted: the checkpoints stay for a resume
+                process.terminate()
+            for process, _, _ in active.values():
+                process.join(STOP_SECONDS)
+                if process.exitcode is None:  # still unwinding: stuck in a long native call
+                    process.kill()
+                    process.join()
     return results
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back in the main thread while the runs' processes are stopped."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {each: signal.signal(each, _already_stopping) for each in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for each, handler in previous.items():
+            signal.signal(each, handler)
 
 
 def import_ray() -> ModuleType:

@@ -235,7 +235,7 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
         (["algo:td3"], r"unknown algo 'td3'; allowed: sac, uacer_sac"),
         (
             ["evaluation.every:2"],
-            r"evaluation: unknown key 'every'; allowed: deterministic, every_iterations",
+            r"evaluation: unknown key 'every'; allowed: deterministic, episode_seeds, every_iterations",
         ),
         (["protagonist.learnin_rate:0.1"], r"bad protagonist settings: .*learnin_rate"),
         (
@@ -492,3 +492,25 @@ def test_per_sweep_episode_seeds_come_from_the_runs_seed(tmp_path: Path) -> None
         experiment.train(
             config, "Pendulum", 5, log_folder=tmp_path, params=[*TINY, "evaluation.episode_seeds:x"]
         )
+
+
+def test_a_final_model_is_written_whole_or_not_at_all(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A kill while the final models are saved must not leave a zip that marks the run finished."""
+
+    save = experiment.ALGOS["uacer_sac"].save
+
+    def killed_while_saving(model: object, path: Path, **kwargs: object) -> None:
+        if Path(path).parent.name == "checkpoint" or "checkpoint-" in str(path):
+            return save(model, path, **kwargs)  # the checkpoints of the run
+        Path(path).write_bytes(b"PK")  # a final model, torn
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(experiment.ALGOS["uacer_sac"], "save", killed_while_saving)
+    with pytest.raises(KeyboardInterrupt):
+        experiment.train(
+            "zoo_configs/adversarial/sac.yml", "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY
+        )
+    folder = tmp_path / "Pendulum" / "sac" / "seed_0"
+    assert not (folder / "protagonist.zip").exists()

@@ -305,14 +305,14 @@ class CAT(PlainSAC):
             raise ValueError(
                 f"curriculum must be (start, end) with 0 <= start <= end <= 1, got {tuple(curriculum)!r}"
             )
-        self.radius = radius
-        self.learning_rate = learning_rate
+        self.radius = None if radius is None else float(radius)  # numpy scalars too: the state is JSON
+        self.learning_rate = float(learning_rate)
         self.max_steps = int(max_steps)
-        self.tolerance = tolerance
+        self.tolerance = float(tolerance)
         self.curriculum = (start, end)
         self.density = check_choice("density", density, DENSITIES)
         self._adversary: MASAdversary | None = None
-        self._full_radius: float | None = radius
+        self._full_radius: float | None = self.radius
 
     def radius_at(self, iteration: int, n_iterations: int) -> float:
         """The radius of iteration ``iteration`` (1-based) of ``n_iterations``.

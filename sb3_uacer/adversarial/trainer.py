@@ -104,6 +104,13 @@ def _import_class(path: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+def _json_scalar(value: object) -> object:
+    """A numpy scalar (a method's settings may hold one) as the Python number it is; nothing else."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} {value!r} cannot be written to trainer.json")
+
+
 def _rng_state() -> dict[str, Any]:
     """Global RNG states (python, numpy, torch) as JSON-serialisable values."""
     numpy_state = np.random.get_state(legacy=True)  # legacy=True is numpy's default (its stub says False)
@@ -471,7 +478,7 @@ class AdversarialTrainer:
                 if not callable(resume_kwargs)
             ],
         }
-        (folder / "trainer.json").write_text(json.dumps(state))
+        (folder / "trainer.json").write_text(json.dumps(state, default=_json_scalar))
 
     @classmethod
     def load(

@@ -57,7 +57,12 @@ def sweep_seed(seed: int, episode_seeds: str, when: int) -> int:
     others' (as the QARL code's unseeded evaluations) and a resumed run repeats its own."""
     if check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS) == "fixed":
         return seed
-    return int(np.random.SeedSequence([seed, when]).generate_state(1)[0])
+    # The third word keeps these apart from the training phases' resets ([seed, iteration, 0 or 1],
+    # AdversarialTrainer._phase_seed); 31 bits leave room for the episodes' offsets below 2**32.
+    return int(np.random.SeedSequence([seed, when, _SWEEP_STREAM]).generate_state(1)[0] >> 1)
+
+
+_SWEEP_STREAM = 2
 
 
 def _forked_rng(device: torch.device) -> contextlib.AbstractContextManager[None]:
@@ -462,8 +467,10 @@ class RobustnessEvalCallback(EventCallback):
         self.n_eval_episodes = n_eval_episodes
         self.eval_freq = eval_freq
         self.every_iterations = every_iterations
+        if not (is_integer(seed) and seed >= 0):
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         self.deterministic = deterministic
-        self.seed = seed
+        self.seed = int(seed)
         self.protocol = check_protocol(protocol)
         self.episode_seeds = check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS)
         self.eval_envs = [self.eval_env, *(copy.deepcopy(self.eval_env) for _ in range(n_envs - 1))]

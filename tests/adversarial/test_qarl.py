@@ -151,3 +151,14 @@ def test_the_teacher_updates_at_the_end_of_an_iteration_on_all_pending_records()
     trainer.learn()
     teacher = trainer.method.teacher
     assert (teacher.num_records, teacher.num_update_attempts, teacher.num_pending) == (6, 1, 0)
+
+
+def test_numpy_settings_of_a_method_are_written_to_the_checkpoint(tmp_path: Path) -> None:
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView(task), seed=0, **TINY)
+    adversary = UACERSAC("MlpPolicy", AdversaryView(task), seed=1, ent_coef="observation", **TINY)
+    method = QARL(performance_lower_bound=np.float64(-1e9), teacher_kwargs=dict(update_every=np.int64(4)))
+    trainer = AdversarialTrainer(protagonist, adversary, method=method, n_iterations=1, episodes_per_agent=2)
+    trainer.learn()
+    trainer.save(tmp_path)  # trainer.json: numpy scalars as the numbers they are
+    resumed = AdversarialTrainer.load(tmp_path, env=task)
+    assert resumed.method.teacher.update_every == 4

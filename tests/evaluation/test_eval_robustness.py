@@ -490,7 +490,14 @@ def test_sweep_seeds_are_fixed_or_drawn_per_sweep_from_the_seed_and_the_iteratio
     assert sweep_seed(7, "fixed", 5) == sweep_seed(7, "fixed", 10) == 7
     drawn = {sweep_seed(seed, "per_sweep", when) for seed in (0, 1) for when in (5, 10)}
     assert len(drawn) == 4  # independent across sweeps and across runs
-    assert sweep_seed(0, "per_sweep", 5) == int(np.random.SeedSequence([0, 5]).generate_state(1)[0])
+    for seed, iteration in ((0, 5), (3, 10), (7, 200)):
+        drawn = sweep_seed(seed, "per_sweep", iteration)
+        training = {
+            int(np.random.SeedSequence([seed, iteration, agent]).generate_state(1)[0]) for agent in (0, 1)
+        }
+        # AdversarialTrainer._phase_seed: the phases' resets of that iteration (31 bits of them too)
+        assert drawn not in training | {value >> 1 for value in training}
+        assert 0 <= drawn < 2**31  # the episodes' offsets keep every reset seed below 2**32
     with pytest.raises(ValueError, match=r"episode_seeds must be one of 'fixed', 'per_sweep', got 'fresh'"):
         sweep_seed(0, "fresh", 5)
 
@@ -515,3 +522,6 @@ def test_per_sweep_seeds_give_each_sweep_its_own_episodes(make_model, pendulum_v
         RobustnessEvalCallback(pendulum_view(), small_grid, seed=3, record_path=path)
     with pytest.raises(ValueError, match=r"episode_seeds must be one of 'fixed', 'per_sweep', got 'x'"):
         RobustnessEvalCallback(pendulum_view(), small_grid, episode_seeds="x")
+    with pytest.raises(ValueError, match=r"seed must be an integer >= 0, got -1"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, seed=-1)
+    assert type(RobustnessEvalCallback(pendulum_view(), small_grid, seed=np.int64(2)).seed) is int
