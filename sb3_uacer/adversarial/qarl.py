@@ -10,8 +10,9 @@ the pairs (temperature, discounted protagonist return) go to the teacher, which 
 good enough (see ``QARLTemperatureTeacher``). As in the reference experiment (``qarl_experiment.py``
 of AryamanReddi99/quantal-adversarial-rl, whose teacher buffer collects both phases' episodes and is
 read after each iteration), that is 10 records per iteration at 5 + 5 episodes, so k can move after
-iterations 3, 6, 9, ...; at 4 + 4 episodes the first update takes the 32 records of 4 iterations. In the adversary's phase the protagonist's return is summed
-from the shared task reward ``r`` (the trainer's ``PhaseCallback``), not from the adversary's ``-r``.
+iterations 3, 6, 9, ...; at 4 + 4 episodes the first update takes the 32 records of 4 iterations.
+In the adversary's phase the protagonist's return is summed from the shared task reward ``r`` (the
+trainer's ``PhaseCallback``), not from the adversary's ``-r``.
 """
 
 from __future__ import annotations

@@ -107,9 +107,9 @@ class QARLTemperatureTeacher:
     given) and is closer to k* than k_old (**[choice]**: the reference's check there compares the
     objective with its (value, gradient) pair and raises). Otherwise, or if the optimiser raises a
     numerical error, or if its answer is not a finite k > 0 (a Gamma needs one), k stays. Other
-    errors propagate (**[choice]**: the reference keeps k on any exception, which would hide a bug). The importance ratio is computed in log space (the
-    -rate * alpha terms cancel for equal rates) and the weighted mean with the largest log ratio
-    factored out, as in log-sum-exp.
+    errors propagate (**[choice]**: the reference keeps k on any exception, which would hide a bug).
+    The importance ratio is computed in log space (the -rate * alpha terms cancel for equal rates)
+    and the weighted mean with the largest log ratio factored out, as in log-sum-exp.
 
     Records are cleared after every attempt, whatever its outcome, as QARL's buffer (reset on read)
     does. This is also what keeps the estimate valid: the records were sampled under k_old, and after k

@@ -39,6 +39,7 @@ _RECORD_VERSION = 1
 
 EPISODE_SEEDS = ("fixed", "per_sweep")
 """How a run's sweeps seed their episodes: the same base seed for every sweep, or one per sweep."""
+_SWEEP_STREAM = 2
 
 
 def episode_seed(seed: int, point: int, episode: int, n_eval_episodes: int) -> int:
@@ -60,9 +61,6 @@ def sweep_seed(seed: int, episode_seeds: str, when: int) -> int:
     # The third word keeps these apart from the training phases' resets ([seed, iteration, 0 or 1],
     # AdversarialTrainer._phase_seed); 31 bits leave room for the episodes' offsets below 2**32.
     return int(np.random.SeedSequence([seed, when, _SWEEP_STREAM]).generate_state(1)[0] >> 1)
-
-
-_SWEEP_STREAM = 2
 
 
 def _forked_rng(device: torch.device) -> contextlib.AbstractContextManager[None]:
@@ -476,7 +474,7 @@ class RobustnessEvalCallback(EventCallback):
         self.eval_envs = [self.eval_env, *(copy.deepcopy(self.eval_env) for _ in range(n_envs - 1))]
         self.record_path = None if record_path is None else Path(record_path)
         self.record = RobustnessRecord.empty(
-            self.grid, n_eval_episodes, deterministic, seed, protocol, n_envs, episode_seeds
+            self.grid, n_eval_episodes, deterministic, self.seed, protocol, n_envs, episode_seeds
         )
         if self.record_path is not None and self.record_path.exists():
             self.record = self._resumed_record(self.record_path)
