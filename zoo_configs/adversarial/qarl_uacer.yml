@@ -15,6 +15,9 @@
 # discounted return from the task reward), as the reference qarl_experiment.py of
 # AryamanReddi99/quantal-adversarial-rl does: k can move after iterations 3, 6, 9, ...
 # Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+# Robustness evaluation (evaluation:): every 5 iterations, one stochastic episode per grid point, with
+# this package's defaults (the physical perturbation protocol, the same episode seeds every sweep);
+# the paper studies (benchmarks/study_paper.yml) switch to the reference protocol and per-sweep seeds.
 
 agent: &agent
   learning_rate: !!float 1e-4

@@ -9,6 +9,9 @@
 # one gradient step per 3 env steps, acting with the policy from the first step.
 # Agent: UACERSAC with K = 5, diversity and TDU; the protagonist trains alone on the zero-force view.
 # Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+# Robustness evaluation (evaluation:): every 5 iterations, one stochastic episode per grid point, with
+# this package's defaults (the physical perturbation protocol, the same episode seeds every sweep);
+# the paper studies (benchmarks/study_paper.yml) switch to the reference protocol and per-sweep seeds.
 
 agent: &agent
   learning_rate: !!float 1e-4
