@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import check_count, is_integer
 from sb3_uacer.envs import ROBUSTNESS_GRIDS, perturb
 from sb3_uacer.evaluation.video import NoOpenGLError, episode_frames, frame_renderer, write_video
 from sb3_uacer.experiment import ALGOS, task_env
@@ -102,12 +102,10 @@ def make_video(
 
     QARL's temperature in the observation is 0, as in evaluation. ``fps`` defaults to the task's control rate.
     """
-    for name, value, low in (("n_episodes", n_episodes, 1), ("width", width, 1), ("height", height, 1)):
-        if not is_integer(value) or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    n_episodes = check_count("n_episodes", n_episodes)
+    width, height = check_count("width", width), check_count("height", height)
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"max_steps must be an integer >= 1 or None, got {max_steps!r}")
-    n_episodes, width, height = int(n_episodes), int(width), int(height)
     max_steps = None if max_steps is None else int(max_steps)
     if importlib.util.find_spec("PIL") is None:
         raise ImportError("the video command draws its frames with Pillow: pip install 'sb3-uacer[video]'")

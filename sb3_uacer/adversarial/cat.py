@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import copy
 import math
-import numbers
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -44,7 +43,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import check_count, is_number
 from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
@@ -290,15 +289,14 @@ class CAT(PlainSAC):
         curriculum: tuple[float, float] = (0.2, 0.8),
         density: str = "reference",
     ) -> None:
-        if radius is not None and not (_is_number(radius) and 0 <= radius < math.inf):
+        if radius is not None and not (is_number(radius) and 0 <= radius < math.inf):
             raise ValueError(
                 f"radius must be None (the task's max_force) or a finite number >= 0, got {radius!r}"
             )
-        if not (_is_number(learning_rate) and 0 < learning_rate < math.inf):
+        if not (is_number(learning_rate) and 0 < learning_rate < math.inf):
             raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
-        if not is_integer(max_steps) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-        if not (_is_number(tolerance) and 0 <= tolerance < math.inf):
+        max_steps = check_count("max_steps", max_steps)
+        if not (is_number(tolerance) and 0 <= tolerance < math.inf):
             raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
         start, end = _pair(curriculum)
         if not 0 <= start <= end <= 1:
@@ -307,7 +305,7 @@ class CAT(PlainSAC):
             )
         self.radius = None if radius is None else float(radius)  # numpy scalars too: the state is JSON
         self.learning_rate = float(learning_rate)
-        self.max_steps = int(max_steps)
+        self.max_steps = max_steps
         self.tolerance = float(tolerance)
         self.curriculum = (start, end)
         self.density = check_choice("density", density, DENSITIES)
@@ -393,17 +391,13 @@ class CAT(PlainSAC):
         self.density = check_choice("density", state.get("density", self.legacy_kwargs["density"]), DENSITIES)
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
 def _pair(curriculum: Any) -> tuple[float, float]:
     """``curriculum`` as a pair of numbers, with the error naming what was given."""
     try:
         start, end = curriculum
     except (TypeError, ValueError):
         raise ValueError(f"curriculum must be (start, end), got {curriculum!r}") from None
-    if not (_is_number(start) and _is_number(end)):
+    if not (is_number(start) and is_number(end)):
         raise ValueError(f"curriculum must be (start, end) of numbers, got {curriculum!r}")
     return float(start), float(end)
 

@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 
 from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import check_count
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
@@ -191,17 +191,16 @@ class AdversarialTrainer:
         verbose: int = 0,
         _log_suffix: str = "",
     ) -> None:
-        for name, value in (("n_iterations", n_iterations), ("episodes_per_agent", episodes_per_agent)):
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        n_iterations = check_count("n_iterations", n_iterations)  # a numpy int would break trainer.json
+        episodes_per_agent = check_count("episodes_per_agent", episodes_per_agent)
         self.method = make_method(method, **(method_kwargs or {}))
         if callable(getattr(callbacks, "on_iteration_end", None)):  # one callback, not in a list
             callbacks = [callbacks]  # type: ignore[list-item]
         _check_callbacks(callbacks, protagonist_callback, adversary_callback)
         self.protagonist = protagonist
         self.adversary = adversary
-        self.n_iterations = int(n_iterations)  # a numpy int would break trainer.json
-        self.episodes_per_agent = int(episodes_per_agent)
+        self.n_iterations = n_iterations
+        self.episodes_per_agent = episodes_per_agent
         self.adversary_first = adversary_first
         self.callbacks = list(callbacks)
         self.deterministic_opponent = deterministic_opponent

@@ -28,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import check_count
 from sb3_uacer.common.registry import check_choice
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
@@ -426,17 +426,10 @@ class RobustnessEvalCallback(EventCallback):
         episode_seeds: str = "fixed",
     ) -> None:
         super().__init__(callback_after_eval, verbose=verbose)
-        for name, value in (
-            ("n_eval_episodes", n_eval_episodes),
-            ("eval_freq", eval_freq),
-            ("every_iterations", every_iterations),
-            ("n_envs", n_envs),
-        ):
-            if not (is_integer(value) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        n_eval_episodes, eval_freq, every_iterations, n_envs = map(
-            int, (n_eval_episodes, eval_freq, every_iterations, n_envs)
-        )
+        n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes)
+        eval_freq = check_count("eval_freq", eval_freq)
+        every_iterations = check_count("every_iterations", every_iterations)
+        n_envs = check_count("n_envs", n_envs)
         self.eval_env = ProtagonistView(eval_env) if isinstance(eval_env, str) else eval_env
         view = self.eval_env.unwrapped
         if not isinstance(view, ProtagonistView):
@@ -465,10 +458,8 @@ class RobustnessEvalCallback(EventCallback):
         self.n_eval_episodes = n_eval_episodes
         self.eval_freq = eval_freq
         self.every_iterations = every_iterations
-        if not (is_integer(seed) and seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         self.deterministic = deterministic
-        self.seed = int(seed)
+        self.seed = check_count("seed", seed, minimum=0)
         self.protocol = check_protocol(protocol)
         self.episode_seeds = check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS)
         self.eval_envs = [self.eval_env, *(copy.deepcopy(self.eval_env) for _ in range(n_envs - 1))]

@@ -37,7 +37,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.adversarial.callbacks import PhaseCallback
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import check_count
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, ProtagonistView
 from sb3_uacer.uacer_sac import UACERSAC
 
@@ -120,13 +120,6 @@ def default_adversary(env: AdversaryView, seed: int | None = None, device: str =
     return UACERSAC("MlpPolicy", env, seed=seed, device=device, **copy.deepcopy(PAPER_ADVERSARY))
 
 
-def _count(name: str, value: int) -> int:
-    """``value`` as an int if it is an integer >= 1 (numpy's too), else a ValueError naming it."""
-    if not is_integer(value) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
 def evaluate_against(
     protagonist: OffPolicyAlgorithm,
     task: Task,
@@ -140,7 +133,7 @@ def evaluate_against(
 
     ``deterministic`` applies to both: the protagonist and the adversary act with their means, or sample.
     """
-    n_episodes = _count("n_episodes", n_episodes)
+    n_episodes = check_count("n_episodes", n_episodes)
     env = Monitor(ProtagonistView(task, opponent=adversary, deterministic=deterministic, **task_overrides))
     if env.observation_space != protagonist.observation_space:
         raise ValueError(
@@ -168,8 +161,8 @@ def train_worst_case_adversary(
     The protagonist is only asked for actions (sampled, unless ``deterministic_protagonist``): its
     parameters, buffer and counters are untouched. ``make_adversary=None``: ``default_adversary``.
     """
-    n_iterations = _count("n_iterations (M)", n_iterations)
-    episodes_per_iteration = _count("episodes_per_iteration", episodes_per_iteration)
+    n_iterations = check_count("n_iterations (M)", n_iterations)
+    episodes_per_iteration = check_count("episodes_per_iteration", episodes_per_iteration)
     env = AdversaryView(task, opponent=protagonist, deterministic=deterministic_protagonist, **task_overrides)
     adversary = make_adversary(env) if make_adversary is not None else default_adversary(env, seed)
     n_episodes = n_iterations * episodes_per_iteration
@@ -203,9 +196,9 @@ def worst_case_evaluation(
         protocol; ``None``: the default attacker's, or the class of what ``make_adversary`` made
     :returns: the result (with its ``WorstCaseProtocol``) and the trained attacker
     """
-    n_iterations = _count("n_iterations (M)", n_iterations)  # stored in the protocol (JSON): Python ints
-    episodes_per_iteration = _count("episodes_per_iteration", episodes_per_iteration)
-    n_eval_episodes = _count("n_eval_episodes", n_eval_episodes)
+    n_iterations = check_count("n_iterations (M)", n_iterations)  # stored in the protocol (JSON): Python ints
+    episodes_per_iteration = check_count("episodes_per_iteration", episodes_per_iteration)
+    n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes)
     adversary_seed = None if seed is None else seed + ADVERSARY_SEED_OFFSET
     if make_adversary is None:
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from typing import Any
 
@@ -22,7 +21,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor
 from torch import nn
 
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import is_integer, is_number
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.common.torch_layers import (
     EnsembleMLP,
@@ -163,9 +162,7 @@ class UACERPolicy(ActorChoicePolicy):
         n_critics = int(n_critics)
         if not isinstance(diversity, bool):
             raise ValueError(f"diversity must be True or False, got {diversity!r}")
-        if isinstance(init_noise, bool) or not (
-            isinstance(init_noise, numbers.Real) and 0 <= init_noise < math.inf
-        ):
+        if not (is_number(init_noise) and 0 <= init_noise < math.inf):
             raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
         if net_arch is None:
             net_arch = list(DEFAULT_NET_ARCH)
