@@ -65,6 +65,25 @@ def _count(text: str) -> int:
     return value
 
 
+def _device(text: str) -> str:
+    """An argparse type: ``auto`` or a torch device."""
+    try:
+        return experiment.check_device(text)
+    except experiment.ConfigError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix("device ")) from None
+
+
+def _seed(text: str) -> int:
+    """An argparse type: an integer >= 0 (numpy's seeds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
 def _iterations_argument(parser: argparse.ArgumentParser, *aliases: str, **kwargs: Any) -> None:
     """``-n/--n-iterations``: the one spelling of an iteration count in every command (``aliases``: older ones)."""
     parser.add_argument("-n", "--n-iterations", *aliases, dest="n_iterations", type=_count, **kwargs)
@@ -89,12 +108,21 @@ def quickstart(args: argparse.Namespace) -> Path:
     config = args.out / "config.yml"
     config.write_text(yaml.safe_dump(QUICKSTART_CONFIG, sort_keys=False))
     runs = args.out / "runs"
-    previous = experiment.run_folder(runs, "Pendulum", experiment.load_config(config, "Pendulum"), args.seed)
-    if previous.exists():
-        print(f"replacing the previous quick-start run in {previous}")
-        shutil.rmtree(previous)
+    folder = experiment.run_folder(runs, "Pendulum", experiment.load_config(config, "Pendulum"), args.seed)
+    previous = args.out / ".previous-run"  # outside runs/, where the report looks
+    shutil.rmtree(previous, ignore_errors=True)
+    if folder.exists():
+        print(f"replacing the previous quick-start run in {folder}")
+        folder.rename(previous)
     start = time.perf_counter()
-    trainer, _ = experiment.train(config, "Pendulum", args.seed, args.n_iterations, runs, args.device)
+    try:
+        trainer, _ = experiment.train(config, "Pendulum", args.seed, args.n_iterations, runs, args.device)
+    except BaseException:  # the previous run comes back: a failed or interrupted one replaces nothing
+        if previous.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            previous.rename(folder)
+        raise
+    shutil.rmtree(previous, ignore_errors=True)
     minutes = (time.perf_counter() - start) / 60
     written = report.main([str(runs), "-o", str(args.out / "report")])
     robustness = trainer.callbacks[0]
@@ -149,7 +177,7 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         default="logs",
         help="runs go to LOG_FOLDER/<task>/<label>/seed_<n>/ (the zoo's go to LOG_FOLDER/<algo>/<env>_<id>/)",
     )
-    parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
+    parser.add_argument("--device", default="auto", type=_device, help="cpu, cuda or auto")
     _threads_argument(parser)
     parser.add_argument(
         "-params",
@@ -206,16 +234,18 @@ def _add_worst_case_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="evaluate with the policies' means (default: sample, as the reference evaluation)",
     )
-    parser.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the run's seed)")
-    parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
+    parser.add_argument("--seed", type=_seed, default=None, help="evaluation seed (default: the run's seed)")
+    parser.add_argument("--device", default="auto", type=_device, help="cpu, cuda or auto")
     _threads_argument(parser)
 
 
 def _worst_case_command(args: argparse.Namespace) -> int:
     th.set_num_threads(args.threads)
-    meta = json.loads((args.run_dir / "config.json").read_text())
+    try:
+        meta, protagonist, _ = video.load_run(args.run_dir, adversary=False, device=args.device)
+    except FileNotFoundError as error:
+        args.parser.exit(2, f"error: {error}\n")
     config = meta["config"]
-    protagonist = experiment.ALGOS[config["algo"]].load(args.run_dir / "protagonist.zip", device=args.device)
     seed = meta["seed"] if args.seed is None else args.seed
     make_adversary, attacker = None, None
     if args.adversary == "run":
@@ -263,11 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=20,
         help="(default 20)",
     )
-    quick.add_argument("--seed", type=int, default=0)
+    quick.add_argument("--seed", type=_seed, default=0)
     quick.add_argument(
         "--threads", type=_count, default=1, help="torch CPU threads (1 is fastest for small nets)"
     )
-    quick.add_argument("--device", default="auto", help="cpu, cuda or auto")
+    quick.add_argument("--device", default="auto", type=_device, help="cpu, cuda or auto")
     quick.add_argument("--out", type=Path, default=Path("runs/quickstart"), help="the folder for everything")
     parser.set_defaults(run=_quickstart_command, parser=parser)
     commands = parser.add_subparsers(title="commands", metavar="COMMAND", dest="command")

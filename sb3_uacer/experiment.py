@@ -34,6 +34,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import torch as th
 import yaml
 from stable_baselines3 import SAC
 
@@ -187,6 +188,18 @@ def task_name(name: str) -> str:
         name = match.group(1)
     folded = {key.lower(): key for key in TASKS}
     return folded.get(name.replace("-", "").replace("_", "").lower(), name)
+
+
+def check_device(device: str) -> str:
+    """``device`` if it is ``"auto"`` or a torch device (``"cpu"``, ``"cuda:1"``, ...), else a ConfigError."""
+    if device != "auto":
+        try:
+            th.device(device)
+        except (RuntimeError, TypeError):
+            raise ConfigError(
+                f"device must be 'auto' or a torch device such as 'cpu', 'cuda' or 'cuda:0', got {device!r}"
+            ) from None
+    return device
 
 
 def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict[str, Any]:
@@ -454,7 +467,7 @@ def train(
         trainer = AdversarialTrainer.load(checkpoint, env=task_env(task, config), device=device, **options)
         trainer.n_iterations = config["n_iterations"]
     else:
-        if checkpoint.exists():
+        if checkpoint.exists() or (folder / "robustness.npz").exists():
             raise ConfigError(
                 f"{folder} already holds a run: pass --resume to continue it, or another --seed"
             )

@@ -58,7 +58,9 @@ def parse_physics(assignments: Iterable[str]) -> dict[str, float]:
     return values
 
 
-def load_run(run_dir: str | Path, adversary: bool = True) -> tuple[dict[str, Any], Any, Any | None]:
+def load_run(
+    run_dir: str | Path, adversary: bool = True, device: str = "cpu"
+) -> tuple[dict[str, Any], Any, Any | None]:
     """The run's ``config.json``, its final protagonist and, if asked for and trained, its final adversary."""
     run_dir = Path(run_dir)
     meta_path = run_dir / "config.json"
@@ -71,9 +73,9 @@ def load_run(run_dir: str | Path, adversary: bool = True) -> tuple[dict[str, Any
         raise FileNotFoundError(
             f"{protagonist_path} not found: the run has not finished (its checkpoint/ holds the latest iteration)"
         )
-    protagonist = algo.load(protagonist_path, device="cpu")
+    protagonist = algo.load(protagonist_path, device=device)
     adversary_path = run_dir / "adversary.zip"
-    opponent = algo.load(adversary_path, device="cpu") if adversary and adversary_path.is_file() else None
+    opponent = algo.load(adversary_path, device=device) if adversary and adversary_path.is_file() else None
     return meta, protagonist, opponent
 
 

@@ -98,3 +98,35 @@ def test_train_help_says_where_the_zoo_flags_differ(capsys) -> None:
     out = " ".join(capsys.readouterr().out.split())
     assert "the zoo's -n counts timesteps" in out and "not learning_rate:1e-3" in out
     assert "sb3_uacer/WalkerRun-v0" in out and "as the zoo's -conf" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "message"),
+    [
+        (["worst-case", "runs/x", "--seed", "-1"], "--seed", "must be an integer >= 0, got '-1'"),
+        (["--seed", "x"], "--seed", "must be an integer >= 0, got 'x'"),
+        (["--device", "bogus"], "--device", "must be 'auto' or a torch device such as 'cpu', 'cuda' or"),
+        (["train", "--config", "c.yml", "--env", "Pendulum", "--device", "gpu"], "--device", "got 'gpu'"),
+        (["worst-case", "runs/x", "--device", "cpu:x"], "--device", "got 'cpu:x'"),
+    ],
+)
+def test_seeds_and_devices_are_refused_at_parsing(argv: list[str], flag: str, message: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        parse(*argv)
+    assert stopped.value.code == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert f"argument {flag}: " in err and message in err
+
+
+def test_worst_case_of_a_folder_that_is_not_a_finished_run_says_so(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(["worst-case", str(tmp_path / "nope")])
+    assert stopped.value.code == 2
+    assert (
+        "config.json not found: RUN_DIR must be a run folder written by training" in capsys.readouterr().err
+    )
+    (tmp_path / "config.json").write_text('{"config": {"algo": "uacer_sac"}, "task": "Pendulum", "seed": 0}')
+    with pytest.raises(SystemExit) as stopped:
+        main(["worst-case", str(tmp_path)])
+    assert stopped.value.code == 2
+    assert "protagonist.zip not found: the run has not finished" in capsys.readouterr().err

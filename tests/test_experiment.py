@@ -1,6 +1,7 @@
 """Adversarial runs from the YAML configs: the CLI end to end, config errors, every config builds."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -100,6 +101,10 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
         experiment.train(
             config, "Pendulum", log_folder=tmp_path, params=[*TINY, "evaluation.n_envs:2"], resume=True
         )
+    shutil.rmtree(tmp_path / "Pendulum" / "sac" / "seed_0" / "checkpoint")  # as a run killed before it
+    with pytest.raises(experiment.ConfigError, match="already holds a run: pass --resume"):
+        experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY)
+    assert (tmp_path / "Pendulum" / "sac" / "seed_0" / "robustness.npz").is_file()  # its record stays
 
 
 def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Path) -> None:

@@ -6,8 +6,10 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
+import pytest
 import yaml
 
+import sb3_uacer.__main__
 from sb3_uacer import UACERSAC
 from sb3_uacer.__main__ import QUICKSTART_CONFIG, main
 from sb3_uacer.evaluation import load_robustness_record
@@ -43,3 +45,20 @@ def console_script() -> list[str]:
     if script.is_file():
         return [str(script)]
     return [sys.executable, "-c", "import sys; from sb3_uacer.__main__ import main; sys.exit(main())"]
+
+
+def test_a_failed_main_job_keeps_the_previous_run(tmp_path: Path, monkeypatch) -> None:
+    run = tmp_path / "runs" / "Pendulum" / "qarl_uacer" / "seed_0"
+    run.mkdir(parents=True)
+    (run / "robustness.npz").write_text("the previous run's")
+
+    def killed(config, task, seed, n_iterations, log_folder, device):
+        (run / "logs").mkdir(parents=True)  # a new run that got as far as its logs
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sb3_uacer.__main__.experiment, "train", killed)
+    with pytest.raises(KeyboardInterrupt):
+        main(["-n", "1", "--out", str(tmp_path)])
+    assert sorted(path.name for path in run.iterdir()) == ["robustness.npz"]
+    assert (run / "robustness.npz").read_text() == "the previous run's"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["config.yml", "runs"]

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from sb3_uacer.common.checks import check_count
 from sb3_uacer.common.replay_checkpoint import check_supported
 
 if TYPE_CHECKING:
@@ -105,14 +107,17 @@ class IterationCallback:
 class CheckpointEveryIterations(IterationCallback):
     """Writes a resumable checkpoint every ``every`` iterations (and after the last one)."""
 
-    def __init__(self, path: str, every: int = 1, save_replay_buffers: bool = True) -> None:
-        if every < 1:
-            raise ValueError(f"every must be >= 1, got {every}")
+    def __init__(
+        self, path: str | os.PathLike[str], every: int = 1, save_replay_buffers: bool = True
+    ) -> None:
+        if not isinstance(path, str | os.PathLike):
+            raise TypeError(f"path must be a folder's path (str or os.PathLike), got {path!r}")
         self.path = path
-        self.every = every
+        self.every = check_count("every", every)
         self.save_replay_buffers = save_replay_buffers
 
     def on_trainer_start(self, trainer: AdversarialTrainer) -> None:
+        trainer.check_checkpoint_folder(self.path)  # before an iteration is spent, not at the first save
         if self.save_replay_buffers:  # a buffer the checkpoint cannot store fails now, not after an iteration
             for model in trainer.models.values():
                 check_supported(model.replay_buffer)

@@ -214,6 +214,8 @@ class AdversarialTrainer:
         self.history: list[dict[str, Any]] = []
         """Per iteration: mean episode return of each phase and wall-clock seconds."""
         self._replay_checkpointer = ReplayCheckpointer(LATEST)
+        self._checkpoint_folders: set[Path] = set()
+        """Checkpoint folders of this run: loaded from, or saved into."""
         self._agent_callbacks = {"protagonist": protagonist_callback, "adversary": adversary_callback}
         self._closed = False
         self._check_models()
@@ -418,6 +420,7 @@ class AdversarialTrainer:
         ``sb3_uacer.common.replay_checkpoint``) into ``path/replay/``, shared by the checkpoints.
         """
         root = Path(path)
+        self.check_checkpoint_folder(root)
         root.mkdir(parents=True, exist_ok=True)
         for stale in root.glob(".checkpoint-*"):  # left by a save that was killed
             shutil.rmtree(stale, ignore_errors=True)
@@ -437,7 +440,22 @@ class AdversarialTrainer:
             if old != final:
                 shutil.rmtree(old, ignore_errors=True)
         self._replay_checkpointer.published(final)
+        self._checkpoint_folders.add(root.resolve())
         return final
+
+    def check_checkpoint_folder(self, path: str | os.PathLike) -> None:
+        """Refuse a folder that holds another run's checkpoint, which ``save`` would replace.
+
+        A folder is this run's when the trainer was loaded from it or has saved into it.
+        """
+        root = Path(path)
+        latest = root / LATEST
+        if latest.is_file() and root.resolve() not in self._checkpoint_folders:
+            raise FileExistsError(
+                f"{root} holds the checkpoint {latest.read_text().strip()} of another run, which saving "
+                f"would replace: resume that run with AdversarialTrainer.load({str(root)!r}), or save into "
+                "another folder"
+            )
 
     def _write_checkpoint(self, folder: Path, save_replay_buffers: bool) -> None:
         for agent, model in self.models.items():
@@ -563,5 +581,6 @@ class AdversarialTrainer:
         trainer.iteration = state["iteration"]
         trainer.history = state["history"]
         trainer._replay_checkpointer = replay_checkpointer
+        trainer._checkpoint_folders.add(root.resolve())
         _set_rng_state(state["rng"])
         return trainer

@@ -296,6 +296,12 @@ class EnsembleMLP(nn.Module):
                 else:
                     weight.uniform_(-base, base)
                     bias.uniform_(-base, base)
+        if self.diverse_init and not all(bool(p.isfinite().all()) for p in self.parameters()):
+            raise ValueError(
+                f"init_noise={self.init_noise!r} is too large: a member's initialisation scale "
+                "exp(init_noise * eps) overflowed, so its weights are not finite; use a smaller init_noise "
+                "(default 0.1)"
+            )
 
     def _load_from_state_dict(
         self,
@@ -308,24 +314,31 @@ class EnsembleMLP(nn.Module):
         error_msgs: list[str],
     ) -> None:
         """Load the weights and take their members' activations (``activation_codes``), so that
-        weights copied into another ensemble compute what they computed."""
+        weights copied into another ensemble compute what they computed.
+
+        Codes that cannot be taken are refused as torch refuses weights of another shape: in
+        ``error_msgs``, which ``load_state_dict`` raises as one RuntimeError (the error SB3's
+        ``load`` passes on; it catches a ValueError to try a DQN patch, and fails with a KeyError).
+        """
         key = prefix + "activation_codes"
         saved = state_dict.get(key)
         # codes of another shape come with weights of other shapes, which torch reports
         if saved is not None and saved.shape == self.activation_codes.shape and saved.numel():
             shared = bool((saved == -1).all())
             if not shared and not bool(((saved >= 0) & (saved < len(ACTIVATIONS))).all()):
-                raise ValueError(
+                error_msgs.append(
                     f"{key} must be -1 everywhere or indices into {list(ACTIVATIONS)}, got {saved.tolist()}"
                 )
+                return
             if shared != (self.activations is None):
                 per_member = "one activation per member and layer (diversity=True)"
                 one = "one activation for all members (diversity=False)"
                 saved_kind, own = (one, per_member) if shared else (per_member, one)
-                raise ValueError(
+                error_msgs.append(
                     f"the saved weights come from an ensemble with {saved_kind}, this ensemble has {own}: "
                     f"build the model with diversity={not shared} to load them"
                 )
+                return
         super()._load_from_state_dict(
             state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
         )

@@ -359,6 +359,7 @@ class IterationTrainer(Protocol):
 
     protagonist: BaseAlgorithm
     n_iterations: int
+    iteration: int
 
 
 class RobustnessEvalCallback(EventCallback):
@@ -499,6 +500,11 @@ class RobustnessEvalCallback(EventCallback):
         return True
 
     def on_trainer_start(self, trainer: IterationTrainer) -> None:
+        if trainer.iteration == 0 and self.record_path is not None and len(self.record):
+            raise FileExistsError(  # a resumed trainer replaces only the evaluations after its checkpoint
+                f"{self.record_path} holds {len(self.record)} evaluations of another run, which a new run "
+                "would replace: resume that run with AdversarialTrainer.load, or pass another record_path"
+            )
         self._bind(trainer)
 
     def on_iteration_end(self, trainer: IterationTrainer, iteration: int) -> bool:

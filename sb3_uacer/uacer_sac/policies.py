@@ -21,7 +21,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor
 from torch import nn
 
-from sb3_uacer.common.checks import is_integer, is_number
+from sb3_uacer.common.checks import check_count, is_integer, is_number
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.common.torch_layers import (
     EnsembleMLP,
@@ -32,6 +32,20 @@ from sb3_uacer.common.torch_layers import (
 
 DEFAULT_NET_ARCH = [256, 256, 256]
 """The paper's actor and critic architecture: 3 hidden layers of 256 units."""
+
+
+def _split_net_arch(net_arch: list[int] | dict[str, list[int]]) -> tuple[list[int], list[int]]:
+    """SB3's ``get_actor_critic_arch`` (one list for both, or ``{"pi": [...], "qf": [...]}``),
+    refusing a hidden-layer size that is not an integer >= 1."""
+    actor_arch, critic_arch = get_actor_critic_arch(net_arch)
+    if isinstance(net_arch, list):
+        named = {"net_arch": actor_arch}
+    else:
+        named = {"net_arch['pi']": actor_arch, "net_arch['qf']": critic_arch}
+    for name, arch in named.items():
+        for index, size in enumerate(arch):
+            check_count(f"{name}[{index}]", size)
+    return actor_arch, critic_arch
 
 
 class EnsembleCritic(BaseModel):
@@ -164,9 +178,14 @@ class UACERPolicy(ActorChoicePolicy):
             raise ValueError(f"diversity must be True or False, got {diversity!r}")
         if not (is_number(init_noise) and 0 <= init_noise < math.inf):
             raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
+        if not (isinstance(activation_fn, type) and issubclass(activation_fn, nn.Module)):
+            raise ValueError(
+                "activation_fn must be a torch.nn.Module class such as th.nn.ReLU (not an instance), "
+                f"got {activation_fn!r}"
+            )
         if net_arch is None:
             net_arch = list(DEFAULT_NET_ARCH)
-        _, critic_arch = get_actor_critic_arch(net_arch)
+        _, critic_arch = _split_net_arch(net_arch)
         if diversity and critic_activations is None:
             if activation_fn is not nn.ReLU:
                 warnings.warn(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,6 +17,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
+from sb3_uacer.common.checks import check_count
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.precision import check_precision, compute_dtype
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
@@ -158,10 +160,6 @@ class UACERSAC(SAC):
             device=device,
             _init_setup_model=False,
         )
-        if actor_learning_starts < 0:
-            raise ValueError(f"actor_learning_starts must be >= 0, got {actor_learning_starts}")
-        if not isinstance(uniform_warmup, bool):
-            raise ValueError(f"uniform_warmup must be True or False, got {uniform_warmup!r}")
         self.qf_learning_rate = qf_learning_rate
         self.uniform_warmup = uniform_warmup
         self.actor_learning_starts = actor_learning_starts
@@ -170,19 +168,45 @@ class UACERSAC(SAC):
         if _init_setup_model:
             self._setup_model()
 
+    def _check_arguments(self) -> None:
+        """Refuse bad arguments before any network is built.
+
+        Run by ``_setup_model``, hence also by ``load``, which sets its keyword overrides as
+        attributes without calling the constructor.
+        """
+        policy = self.policy_class
+        if not (isinstance(policy, type) and issubclass(policy, UACERPolicy)):
+            name = f"{policy.__module__}.{policy.__qualname__}" if isinstance(policy, type) else repr(policy)
+            raise ValueError(
+                "policy must be UACERPolicy or a subclass ('MlpPolicy', 'CnnPolicy', 'MultiInputPolicy'), "
+                f"got {name}; a model saved by another algorithm loads with that algorithm's load()"
+            )
+        self.actor_learning_starts = check_count(
+            "actor_learning_starts", self.actor_learning_starts, minimum=0
+        )
+        if not isinstance(self.uniform_warmup, bool):
+            raise ValueError(f"uniform_warmup must be True or False, got {self.uniform_warmup!r}")
+        # SB3 builds the optimisers with learning_rate only (Adam refuses NaN there, not inf): Adam never
+        # sees the other two. A rate left None is learning_rate's, checked (and named) as learning_rate.
+        for name, rate in (
+            ("learning_rate", self.learning_rate),
+            ("qf_learning_rate", self.qf_learning_rate),
+            ("ent_coef_learning_rate", self.ent_coef_learning_rate),
+        ):
+            if rate is None:
+                continue
+            start = FloatSchedule(rate)(1.0)
+            if not (math.isfinite(start) and start >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {start} at the start of training")
+
     def _setup_model(self) -> None:
+        self._check_arguments()
         self.qf_lr_schedule = FloatSchedule(
             self.learning_rate if self.qf_learning_rate is None else self.qf_learning_rate
         )
         self.ent_coef_lr_schedule = FloatSchedule(
             self.learning_rate if self.ent_coef_learning_rate is None else self.ent_coef_learning_rate
         )
-        for name, schedule in (
-            ("qf_learning_rate", self.qf_lr_schedule),
-            ("ent_coef_learning_rate", self.ent_coef_lr_schedule),
-        ):
-            if schedule(1.0) < 0:  # SB3 builds the optimisers with learning_rate only: Adam never sees these
-                raise ValueError(f"{name} must be >= 0, got {schedule(1.0)} at the start of training")
         dtype = compute_dtype(self.precision, self.device)  # refuses bf16 where the hardware lacks it
         if not isinstance(self.aggregation, QAggregation):  # a name given to load(), as the zoo does
             self.aggregation = make_aggregation(self.aggregation, **(self.aggregation_kwargs or {}))

@@ -246,6 +246,31 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     ]
 
 
+def test_a_new_run_refuses_the_checkpoint_folder_of_another_run(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    trainer(n_iterations=1, callbacks=[CheckpointEveryIterations(folder)]).learn()
+    published = sorted(path.name for path in folder.iterdir())
+    fresh = trainer(n_iterations=1, callbacks=[CheckpointEveryIterations(folder)])
+    message = r"run holds the checkpoint checkpoint-000001-\w+ of another run, which saving would replace"
+    with pytest.raises(FileExistsError, match=message):
+        fresh.learn()
+    assert fresh.iteration == 0 and fresh.protagonist.num_timesteps == 0  # refused before training
+    with pytest.raises(FileExistsError, match=message):
+        fresh.save(folder)
+    assert sorted(path.name for path in folder.iterdir()) == published
+    resumed = AdversarialTrainer.load(folder, env=_pendulum)
+    resumed.n_iterations = 2
+    resumed.learn()  # the run's own folder
+    assert (folder / "LATEST").read_text().startswith("checkpoint-000002-")
+
+
+def test_checkpoint_settings_are_checked_when_made() -> None:
+    with pytest.raises(ValueError, match=r"every must be an integer >= 1, got 1.5"):
+        CheckpointEveryIterations("run", every=1.5)
+    with pytest.raises(TypeError, match=r"path must be a folder's path \(str or os.PathLike\), got None"):
+        CheckpointEveryIterations(None)
+
+
 def _pendulum():
     from sb3_uacer.envs import make_shared_env
 

@@ -57,6 +57,7 @@ class FakeTrainer:
     def __init__(self, protagonist, n_iterations: int) -> None:
         self.protagonist = protagonist
         self.n_iterations = n_iterations
+        self.iteration = 0
 
 
 def _physics(env) -> tuple[float, float, float]:
@@ -234,6 +235,24 @@ def test_the_record_round_trips_and_a_resumed_run_appends(make_model, pendulum_v
 
     with pytest.raises(ValueError, match="another protocol"):
         RobustnessEvalCallback(pendulum_view(), small_grid, record_path=path, seed=3)
+
+
+def test_a_new_run_refuses_the_record_of_another_run(make_model, pendulum_view, small_grid, tmp_path):
+    path = tmp_path / "robustness.npz"
+    model, _ = make_model()
+    first = RobustnessEvalCallback(pendulum_view(), small_grid, every_iterations=1, record_path=path)
+    first.on_trainer_start(FakeTrainer(model, 1))
+    first.on_iteration_end(FakeTrainer(model, 1), 1)
+    written = path.read_bytes()
+    again = RobustnessEvalCallback(pendulum_view(), small_grid, every_iterations=1, record_path=path)
+    with pytest.raises(FileExistsError, match=r"robustness.npz holds 1 evaluations of another run"):
+        again.on_trainer_start(FakeTrainer(model, 1))  # a fresh trainer: iteration 0
+    assert path.read_bytes() == written
+    resumed = FakeTrainer(model, 2)
+    resumed.iteration = 1  # a trainer loaded from its checkpoint continues the record
+    again.on_trainer_start(resumed)
+    again.on_iteration_end(resumed, 2)
+    np.testing.assert_array_equal(load_robustness_record(path).iterations, [1, 2])
 
 
 def test_a_failed_write_keeps_the_previous_record(

@@ -191,7 +191,7 @@ def test_the_activations_load_with_the_weights() -> None:
     corrupted = source.state_dict()
     corrupted["activation_codes"][0, 0] = 7
     with pytest.raises(
-        ValueError, match=r"activation_codes must be -1 everywhere or indices into \['relu', "
+        RuntimeError, match=r"activation_codes must be -1 everywhere or indices into \['relu', "
     ):
         target.load_state_dict(corrupted)
 

@@ -262,9 +262,13 @@ def test_bad_input_gets_clear_errors() -> None:
             make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, init_noise=noise))
     with pytest.raises(ValueError, match=r"uniform_warmup must be True or False, got 'no'"):
         make_model(uniform_warmup="no")
-    with pytest.raises(ValueError, match=r"qf_learning_rate must be >= 0, got -0.001 at the start"):
+    with pytest.raises(
+        ValueError, match=r"qf_learning_rate must be a finite number >= 0, got -0.001 at the start"
+    ):
         make_model(qf_learning_rate=-1e-3)
-    with pytest.raises(ValueError, match=r"ent_coef_learning_rate must be >= 0, got -1.0 at the start"):
+    with pytest.raises(
+        ValueError, match=r"ent_coef_learning_rate must be a finite number >= 0, got -1.0 at the start"
+    ):
         make_model(ent_coef_learning_rate=lambda progress_remaining: -progress_remaining)
 
 
@@ -301,7 +305,7 @@ def test_actor_learning_starts_delays_actor_and_temperature() -> None:
     assert not all(th.equal(a, b) for a, b in zip(critic_before, model.critic.parameters(), strict=True))
     model.learn(100, reset_num_timesteps=False)
     assert not all(th.equal(a, b) for a, b in zip(actor_before, model.actor.parameters(), strict=True))
-    with pytest.raises(ValueError, match="actor_learning_starts must be >= 0, got -1"):
+    with pytest.raises(ValueError, match="actor_learning_starts must be an integer >= 0, got -1"):
         make_model(actor_learning_starts=-1)
 
 
@@ -346,9 +350,9 @@ def test_weights_of_diverse_critics_do_not_load_into_uniform_ones() -> None:
         r"one activation per member and layer \(diversity=True\), this ensemble has one activation for "
         r"all members \(diversity=False\): build the model with diversity=True to load them"
     )
-    with pytest.raises(ValueError, match=refusal):
+    with pytest.raises(RuntimeError, match=refusal):
         uniform.set_parameters(diverse.get_parameters())
-    with pytest.raises(ValueError, match=r"build the model with diversity=False to load them"):
+    with pytest.raises(RuntimeError, match=r"build the model with diversity=False to load them"):
         diverse.set_parameters(uniform.get_parameters())
 
 
