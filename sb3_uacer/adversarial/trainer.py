@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 
 from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
-from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
@@ -64,6 +64,30 @@ def _view_of(model: OffPolicyAlgorithm, role: type[OpponentView], agent: str) ->
             f"got {type(view).__name__}"
         )
     return view
+
+
+TASK_SETTINGS = ("max_force", "horizon", "bodies")
+"""What the two views' tasks must share and a checkpoint records (``bodies``: MuJoCo tasks only)."""
+
+
+def _task_settings(*envs: AdversarialEnv) -> dict[str, tuple[Any, ...]]:
+    """Each of ``TASK_SETTINGS`` as the envs have it (None where one has no such setting)."""
+    return {name: tuple(_json_value(getattr(env, name, None)) for env in envs) for name in TASK_SETTINGS}
+
+
+def _json_value(value: Any) -> Any:
+    """A setting as ``trainer.json`` gives it back (tuples are lists there)."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _check_saved_task(folder: Path, saved: dict[str, Any], env: AdversarialEnv) -> None:
+    """Refuse to resume a checkpoint on a task set up otherwise than the one it was trained on."""
+    for name, (now,) in _task_settings(env).items():
+        if name in saved and saved[name] != now:
+            raise ValueError(
+                f"{folder} was trained on {env.task_name} with {name} {saved[name]!r}, the env given to "
+                f"load() has {now!r}: load it with the run's settings"
+            )
 
 
 def _check_callbacks(callbacks: Sequence[Any], protagonist_callback: Any, adversary_callback: Any) -> None:
@@ -182,10 +206,10 @@ class AdversarialTrainer:
         adversary_first: bool = True,
         protagonist_callback: BaseCallback | list[BaseCallback] | None = None,
         adversary_callback: BaseCallback | list[BaseCallback] | None = None,
-        callbacks: Sequence[IterationCallback] = (),
+        callbacks: Sequence[IterationCallback] | None = (),
         deterministic_opponent: bool = False,
         log_folder: str | os.PathLike | None = None,
-        log_formats: Sequence[str] = DEFAULT_LOG_FORMATS,
+        log_formats: str | Sequence[str] = DEFAULT_LOG_FORMATS,
         seed: int | None = None,
         progress_bar: bool = False,
         verbose: int = 0,
@@ -193,9 +217,17 @@ class AdversarialTrainer:
     ) -> None:
         n_iterations = check_count("n_iterations", n_iterations)  # a numpy int would break trainer.json
         episodes_per_agent = check_count("episodes_per_agent", episodes_per_agent)
+        adversary_first = check_bool("adversary_first", adversary_first)
+        deterministic_opponent = check_bool("deterministic_opponent", deterministic_opponent)
+        if seed is not None:
+            seed = check_count("seed", seed, minimum=0)
         self.method = make_method(method, **(method_kwargs or {}))
+        if callbacks is None:
+            callbacks = ()
         if callable(getattr(callbacks, "on_iteration_end", None)):  # one callback, not in a list
             callbacks = [callbacks]  # type: ignore[list-item]
+        if isinstance(log_formats, str):  # "csv" would be read as the formats "c", "s", "v"
+            log_formats = (log_formats,)
         _check_callbacks(callbacks, protagonist_callback, adversary_callback)
         self.protagonist = protagonist
         self.adversary = adversary
@@ -265,6 +297,12 @@ class AdversarialTrainer:
                 f"the adversary's action space {self.adversary.action_space} is not the one the protagonist's "
                 f"view expects, {pro_env.adversary_action_space}"
             )
+        for name, (mine, theirs) in _task_settings(pro_env, adv_env).items():
+            if mine != theirs:
+                raise ValueError(
+                    f"protagonist and adversary learn on {pro_env.task_name} set up differently: {name} "
+                    f"{mine!r} vs {theirs!r}; make both views with the same settings"
+                )
 
     def _wire_opponents(self) -> None:
         deterministic = self.deterministic_opponent
@@ -472,6 +510,9 @@ class AdversarialTrainer:
             "adversary_first": self.adversary_first,
             "deterministic_opponent": self.deterministic_opponent,
             "seed": self.seed,
+            "task": {
+                name: mine for name, (mine,) in _task_settings(self.protagonist_view.shared_env).items()
+            },
             "method": _class_path(self.method),
             "method_state": self.method.state_dict(),
             "models": {agent: _class_path(model) for agent, model in self.models.items()},
@@ -525,7 +566,20 @@ class AdversarialTrainer:
         if not latest.is_file():
             raise FileNotFoundError(f"no checkpoint in {root}: {latest} does not exist")
         folder = root / latest.read_text().strip()
-        state = json.loads((folder / "trainer.json").read_text())
+        try:
+            state = json.loads((folder / "trainer.json").read_text())
+        except (OSError, ValueError) as error:
+            raise ValueError(f"{folder} is not a readable checkpoint: {error}") from None
+        own = {
+            key: state[key]
+            for key in ("episodes_per_agent", "adversary_first", "deterministic_opponent", "seed")
+        }
+        clash = sorted(own.keys() & kwargs.keys())
+        if clash:
+            raise ValueError(
+                f"{clash[0]} is the run's own setting ({own[clash[0]]!r} in {folder}): a resumed run keeps "
+                f"it; load without {clash[0]}= (n_iterations may change)"
+            )
         version = state.get("checkpoint_format", 1)
         if version not in (1, CHECKPOINT_FORMAT):
             raise ValueError(
@@ -538,6 +592,9 @@ class AdversarialTrainer:
             adversary_env = adversary_env or AdversaryView(env)
         if protagonist_env is None:
             raise ValueError("pass env=<task> or protagonist_env=<ProtagonistView> to load a trainer")
+        view = protagonist_env.unwrapped  # not a view: the trainer refuses it, naming what it got
+        if isinstance(view, ProtagonistView):  # checkpoints from before the record have no "task"
+            _check_saved_task(folder, state.get("task", {}), view.shared_env)
         models: dict[str, OffPolicyAlgorithm] = {}
         for agent, class_path in state["models"].items():
             agent_env = protagonist_env if agent == "protagonist" else adversary_env
@@ -566,16 +623,13 @@ class AdversarialTrainer:
                     "(they have no resume_kwargs()): pass callbacks=[...] to load() to keep them",
                     stacklevel=2,
                 )
+        kwargs.setdefault("n_iterations", state["n_iterations"])
         trainer = cls(
             models["protagonist"],
             models.get("adversary"),
             method=method,
-            n_iterations=state["n_iterations"],
-            episodes_per_agent=state["episodes_per_agent"],
-            adversary_first=state["adversary_first"],
-            deterministic_opponent=state["deterministic_opponent"],
-            seed=state["seed"],
             _log_suffix=f"_resumed_{state['iteration']}",
+            **own,
             **kwargs,
         )
         trainer.iteration = state["iteration"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numbers
 
+import numpy as np
+
 
 def is_integer(value: object) -> bool:
     """Whether ``value`` is an int or a numpy integer (numpy integers are integers; bools are not)."""
@@ -21,3 +23,11 @@ def check_count(name: str, value: int, minimum: int = 1) -> int:
     if not is_integer(value) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def check_bool(name: str, value: bool) -> bool:
+    """``value`` as a Python bool if it is one (numpy's too), else a ValueError naming it: a flag given
+    as ``"no"`` is truthy, so it is refused rather than read as True."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)

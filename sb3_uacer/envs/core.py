@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import is_integer, is_number
 
 Step = tuple[np.ndarray, float, bool, bool, dict[str, Any]]
 
@@ -142,7 +142,7 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
         horizon: int,
         render_mode: str | None = None,
     ) -> None:
-        if not (isinstance(max_force, int | float) and math.isfinite(max_force) and max_force >= 0):
+        if not (is_number(max_force) and math.isfinite(max_force) and max_force >= 0):
             raise ValueError(f"{task_name}: max_force must be a finite number >= 0, got {max_force!r}")
         if not (is_integer(horizon) and horizon >= 1):
             raise ValueError(f"{task_name}: horizon must be an integer >= 1, got {horizon!r}")

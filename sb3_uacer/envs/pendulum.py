@@ -9,12 +9,14 @@ evaluation can be tested here without MuJoCo.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
 
+from sb3_uacer.common.checks import is_number
 from sb3_uacer.envs.core import AdversarialEnv, PhysicsParameter, Step
 
 _PARAMETERS = ("mass", "length", "gravity")
@@ -40,6 +42,8 @@ class AdversarialPendulumEnv(AdversarialEnv):
         task_name: str = "Pendulum",
         render_mode: str | None = None,
     ) -> None:
+        if not (is_number(g) and math.isfinite(g)):
+            raise ValueError(f"{task_name}: g must be a finite number, got {g!r}")
         self._pendulum = PendulumEnv(render_mode=render_mode, g=g)
         action_space, observation_space = self._pendulum.action_space, self._pendulum.observation_space
         # Pendulum-v1's spaces are Boxes

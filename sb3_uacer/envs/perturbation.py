@@ -81,6 +81,13 @@ class RobustnessGrid:
     columns: str
     column_values: tuple[float, ...]
 
+    def __post_init__(self) -> None:
+        if self.rows == self.columns:
+            raise ValueError(f"a robustness grid varies two parameters, got {self.rows!r} on both axes")
+        for name, values in ((self.rows, self.row_values), (self.columns, self.column_values)):
+            if not values:
+                raise ValueError(f"the robustness grid's {name!r} axis has no values")
+
     @property
     def shape(self) -> tuple[int, int]:
         return len(self.row_values), len(self.column_values)

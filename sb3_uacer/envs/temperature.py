@@ -26,6 +26,11 @@ class TemperatureEnv(AdversarialEnv):
     """
 
     def __init__(self, env: AdversarialEnv, temperature: float = 0.0) -> None:
+        if not isinstance(env, AdversarialEnv):
+            raise TypeError(
+                f"TemperatureEnv wraps an adversary-enabled env (an AdversarialEnv, see sb3_uacer.envs), "
+                f"got {type(env).__name__}"
+            )
         low = np.append(env.observation_space.low, 0.0).astype(np.float32)
         high = np.append(env.observation_space.high, np.inf).astype(np.float32)
         super().__init__(

@@ -84,6 +84,10 @@ class OpponentView(gym.Env[np.ndarray, np.ndarray]):
             raise TypeError(
                 f"overrides {sorted(overrides)} need a task name; a factory configures its own env"
             )
+        elif not callable(task):
+            raise TypeError(
+                f"task must be a task name or a factory of AdversarialEnvs (see sb3_uacer.envs.TASKS), got {task!r}"
+            )
         else:
             shared_env = task()
         if not isinstance(shared_env, AdversarialEnv):

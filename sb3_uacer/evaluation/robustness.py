@@ -28,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
-from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.registry import check_choice
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
@@ -124,6 +124,9 @@ def _lockstep_returns(
     return totals
 
 
+NO_ADVERSARY = "the robustness eval env must have no adversary (a ProtagonistView without opponent)"
+
+
 def evaluate_robustness(
     model: Model,
     env: gym.Env | Sequence[gym.Env],
@@ -154,11 +157,14 @@ def evaluate_robustness(
         (MuJoCo's derived constants recomputed) or ``"reference"`` (the entries alone, as the papers' code)
     """
     check_protocol(protocol)
+    n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes)
     envs = [env] if isinstance(env, gym.Env) else list(env)
     if not envs:
         raise ValueError("evaluate_robustness needs at least one env, got an empty sequence")
     for each in envs:
         _check_spaces(each, model)
+        if getattr(each.unwrapped, "has_opponent", False):
+            raise ValueError(NO_ADVERSARY)
     episodes = [
         (values, episode_seed(seed, point, episode, n_eval_episodes))
         for point, (_, values) in enumerate(grid.points())
@@ -438,9 +444,7 @@ class RobustnessEvalCallback(EventCallback):
                 f"eval_env must be a ProtagonistView (possibly wrapped), got {type(view).__name__}"
             )
         if view.has_opponent:
-            raise ValueError(
-                "the robustness eval env must have no adversary (a ProtagonistView without opponent)"
-            )
+            raise ValueError(NO_ADVERSARY)
         self.grid = _resolve_grid(grid, view.shared_env.task_name)
         for name, values in (
             (self.grid.rows, self.grid.row_values),
@@ -459,7 +463,7 @@ class RobustnessEvalCallback(EventCallback):
         self.n_eval_episodes = n_eval_episodes
         self.eval_freq = eval_freq
         self.every_iterations = every_iterations
-        self.deterministic = deterministic
+        self.deterministic = check_bool("deterministic", deterministic)
         self.seed = check_count("seed", seed, minimum=0)
         self.protocol = check_protocol(protocol)
         self.episode_seeds = check_choice("episode_seeds", episode_seeds, EPISODE_SEEDS)

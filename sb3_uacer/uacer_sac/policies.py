@@ -21,7 +21,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor
 from torch import nn
 
-from sb3_uacer.common.checks import check_count, is_integer, is_number
+from sb3_uacer.common.checks import check_bool, check_count, is_integer, is_number
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.common.torch_layers import (
     EnsembleMLP,
@@ -174,8 +174,7 @@ class UACERPolicy(ActorChoicePolicy):
                 f"n_critics must be an integer >= 2 (the ensemble std needs two critics), got {n_critics!r}"
             )
         n_critics = int(n_critics)
-        if not isinstance(diversity, bool):
-            raise ValueError(f"diversity must be True or False, got {diversity!r}")
+        diversity = check_bool("diversity", diversity)
         if not (is_number(init_noise) and 0 <= init_noise < math.inf):
             raise ValueError(f"init_noise must be a finite number >= 0, got {init_noise!r}")
         if not (isinstance(activation_fn, type) and issubclass(activation_fn, nn.Module)):

@@ -17,7 +17,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
-from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.precision import check_precision, compute_dtype
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
@@ -184,8 +184,7 @@ class UACERSAC(SAC):
         self.actor_learning_starts = check_count(
             "actor_learning_starts", self.actor_learning_starts, minimum=0
         )
-        if not isinstance(self.uniform_warmup, bool):
-            raise ValueError(f"uniform_warmup must be True or False, got {self.uniform_warmup!r}")
+        self.uniform_warmup = check_bool("uniform_warmup", self.uniform_warmup)
         # SB3 builds the optimisers with learning_rate only (Adam refuses NaN there, not inf): Adam never
         # sees the other two. A rate left None is learning_rate's, checked (and named) as learning_rate.
         for name, rate in (

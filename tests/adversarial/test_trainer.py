@@ -515,3 +515,45 @@ def test_a_resumed_run_keeps_checkpointing_and_logging(tmp_path: Path) -> None:
     assert [row.split(",")[rows[0].split(",").index("iteration/n")] for row in rows[1:]] == ["2", "3"]
     again = AdversarialTrainer.load(tmp_path / "run", env=_pendulum, callbacks=[], log_folder=None)
     assert again.callbacks == [] and again.log_folder is None  # given arguments win over the saved ones
+
+
+def test_the_trainers_flags_seed_callbacks_and_formats_are_checked_when_made(tmp_path: Path) -> None:
+    for name, value in (("adversary_first", "no"), ("deterministic_opponent", "yes")):
+        with pytest.raises(ValueError, match=rf"^{name} must be True or False, got '{value[0]}\w+'$"):
+            trainer(**{name: value})
+    for seed in (-1, 1.5):
+        with pytest.raises(ValueError, match=rf"^seed must be an integer >= 0, got {seed}$"):
+            AdversarialTrainer(*models(), seed=seed)
+    run = trainer(callbacks=None, log_folder=tmp_path, log_formats="csv")  # not the formats c, s, v
+    assert run.callbacks == [] and run.log_formats == ("csv",)
+    assert (tmp_path / "protagonist" / "progress.csv").is_file()
+
+
+def test_views_of_one_task_set_up_differently_are_refused() -> None:
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView("Pendulum", horizon=HORIZON), **TINY)
+    for setting, value in (("max_force", 3.0), ("horizon", HORIZON + 1)):
+        options = {"horizon": HORIZON, setting: value}
+        adversary = UACERSAC("MlpPolicy", AdversaryView("Pendulum", **options), **TINY)
+        with pytest.raises(
+            ValueError, match=rf"on Pendulum set up differently: {setting} \S+ vs {value}; make"
+        ):
+            AdversarialTrainer(protagonist, adversary)
+
+
+def test_load_keeps_the_runs_task_and_settings(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    trainer(n_iterations=1, callbacks=[CheckpointEveryIterations(folder)]).learn()
+    with pytest.raises(
+        ValueError, match=r"was trained on Pendulum with max_force 0.5, the env given to load\(\) has 5.0"
+    ):
+        AdversarialTrainer.load(
+            folder, env=lambda: make_shared_env("Pendulum", horizon=HORIZON, max_force=5.0)
+        )
+    with pytest.raises(
+        ValueError, match=r"^episodes_per_agent is the run's own setting \(1 in .*\): a resumed run"
+    ):
+        AdversarialTrainer.load(folder, env=_pendulum, episodes_per_agent=3)
+    assert AdversarialTrainer.load(folder, env=_pendulum, n_iterations=5).n_iterations == 5
+    (folder / (folder / "LATEST").read_text() / "trainer.json").write_text("{torn")
+    with pytest.raises(ValueError, match=r"checkpoint-000001-\w+ is not a readable checkpoint: Expecting"):
+        AdversarialTrainer.load(folder, env=_pendulum)

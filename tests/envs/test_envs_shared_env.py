@@ -269,6 +269,23 @@ def test_bad_configuration_is_a_clear_error(overrides, error, message):
         make_shared_env("WalkerRun", **overrides)
 
 
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"max_force": True}, r"^Pendulum: max_force must be a finite number >= 0, got True$"),
+        ({"g": float("nan")}, r"^Pendulum: g must be a finite number, got nan$"),
+        ({"g": "x"}, r"^Pendulum: g must be a finite number, got 'x'$"),
+    ],
+)
+def test_bad_pendulum_settings_are_named(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_shared_env("Pendulum", **overrides)
+
+
+def test_numpy_forces_are_numbers():
+    assert make_shared_env("Pendulum", max_force=np.float32(0.25)).max_force == 0.25
+
+
 def test_unknown_task_names_the_known_ones():
     with pytest.raises(
         ValueError, match=r"Unknown task 'WalkerWalk'; the tasks are \['CartpoleSwingupSparse', "

@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_uacer.envs import TASKS, AdversaryView, ProtagonistView, make_shared_env, view_id
 from sb3_uacer.envs.pendulum import AdversarialPendulumEnv
+from sb3_uacer.envs.temperature import TemperatureEnv
 
 
 class RecordingPolicy:
@@ -192,3 +193,12 @@ def test_the_trainer_wiring_on_two_sb3_models():
         protagonist.get_env().envs[0].unwrapped.shared_env
         is not adversary.get_env().envs[0].unwrapped.shared_env
     )
+
+
+def test_a_view_of_something_that_is_not_a_task_names_it():
+    with pytest.raises(
+        TypeError, match=r"^task must be a task name or a factory of AdversarialEnvs .* got 5$"
+    ):
+        ProtagonistView(5)
+    with pytest.raises(TypeError, match=r"^TemperatureEnv wraps an adversary-enabled env .* got TimeLimit$"):
+        TemperatureEnv(gym.make("Pendulum-v1"))

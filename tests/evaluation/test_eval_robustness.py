@@ -282,6 +282,18 @@ def _assert_records_equal(actual: RobustnessRecord, expected: RobustnessRecord) 
 
 def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid):
     model, _ = make_model()
+    with pytest.raises(
+        ValueError, match=r"^a robustness grid varies two parameters, got 'mass' on both axes$"
+    ):
+        RobustnessGrid("mass", (1.0,), "mass", (2.0,))
+    with pytest.raises(ValueError, match=r"^the robustness grid's 'mass' axis has no values$"):
+        RobustnessGrid("mass", (), "length", (1.0,))
+    with pytest.raises(ValueError, match=r"^deterministic must be True or False, got 'yes'$"):
+        RobustnessEvalCallback(pendulum_view(), small_grid, deterministic="yes")
+    with pytest.raises(ValueError, match=r"^n_eval_episodes must be an integer >= 1, got 0$"):
+        evaluate_robustness(model, pendulum_view(), small_grid, n_eval_episodes=0)
+    with pytest.raises(ValueError, match=r"^the robustness eval env must have no adversary"):
+        evaluate_robustness(model, ProtagonistView("Pendulum", opponent=lambda obs: np.ones(1)), small_grid)
     with pytest.raises(ValueError, match="no adversary"):
         RobustnessEvalCallback(ProtagonistView("Pendulum", opponent=lambda obs: np.ones(1)), small_grid)
     with pytest.raises(TypeError, match="ProtagonistView"):
