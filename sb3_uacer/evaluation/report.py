@@ -46,6 +46,7 @@ import numpy as np
 
 from sb3_uacer.common.checks import is_integer
 from sb3_uacer.common.registry import check_choice
+from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation.metrics import MeanSE, mean_se, training_stability
 from sb3_uacer.evaluation.robustness import RobustnessRecord, load_robustness_record
 from sb3_uacer.evaluation.tables import SPREADS, Cells, latex_table, markdown_table
@@ -257,13 +258,26 @@ def final_runs(
     if not recorded:
         return []
     latest = max(_last_point(record) for _, record in recorded)
+    final = []
     for run, record in recorded:
         if _last_point(record) != latest:
             notes.append(
                 f"{task}/{method}: {run.path} last evaluated at {_last_point(record)} (the others at "
-                f"{latest}); left out of the final robustness, heat map and K analysis"
+                f"{latest}); left out of the final robustness, heat map, worst case and K analysis"
             )
-    return [(run, record) for run, record in recorded if _last_point(record) == latest]
+        elif not np.isfinite(record.robustness[-1]):
+            notes.append(
+                f"{task}/{method}: {run.path}'s final robustness is not finite; left out of the final "
+                "robustness, heat map, worst case and K analysis"
+            )
+        else:
+            final.append((run, record))
+    return final
+
+
+def _task_order(task: str) -> tuple[int, str]:
+    """The paper's tasks in its order (that of ``TASKS``), then any others by name."""
+    return (list(TASKS).index(task) if task in TASKS else len(TASKS), task)
 
 
 def _write(path: Path, text: str, result: Report) -> None:
@@ -306,7 +320,7 @@ def report(
     except ModuleNotFoundError as error:
         notes.append(f"no figures: {error}")
         plotting = None
-    for task, task_runs in sorted(by_task.items()):
+    for task, task_runs in sorted(by_task.items(), key=lambda item: _task_order(item[0])):
         method_runs = {method: task_runs[method] for method in order if method in task_runs}
         finals = {method: final_runs(task, method, runs, notes) for method, runs in method_runs.items()}
         if plotting is not None:
@@ -329,13 +343,20 @@ def report(
                     per_seed.append(training_stability(run.record.robustness))
             if per_seed:
                 stability[method][task] = mean_se(per_seed)
-            returns = [run.worst_case_return for run in runs_here if run.worst_case_return is not None]
+            not_final = {id(run) for run in runs_here if run.record is not None} - {
+                id(run) for run, _ in finals[method]
+            }
+            returns = [
+                run.worst_case_return
+                for run in runs_here
+                if run.worst_case_return is not None and id(run) not in not_final
+            ]
             if returns:
                 worst_case[method][task] = mean_se(returns)
             else:
                 notes.append(f"{task}/{method}: no {WORST_CASE_FILE}; no worst-case return")
 
-    tasks = sorted(by_task)
+    tasks = sorted(by_task, key=_task_order)
     sections = []
     for name, cells, higher, heading in (
         (

@@ -260,3 +260,23 @@ def test_the_command_line_takes_the_spread(runs_dir, tmp_path):
 
     main([str(runs_dir), "-o", str(tmp_path / "out"), "--spread", "std"])
     assert "<u>7.000 ± 2.828</u>" in (tmp_path / "out" / "robustness.md").read_text()
+
+
+def test_final_numbers_come_from_the_same_seeds_and_tasks_keep_the_papers_order(tmp_path):
+    root = tmp_path / "runs"
+    _run(root, "HopperHop", "RARL", 0, [10.0, 20.0], worst_case=5.0)
+    _run(root, "HopperHop", "RARL", 1, [10.0], worst_case=1000.0)  # stopped early: not a final protagonist
+    _run(root, "WalkerRun", "RARL", 0, [10.0, 30.0], worst_case=7.0)
+    _run(root, "WalkerRun", "RARL", 1, [10.0, float("nan")], worst_case=9.0)
+    result = report(root, tmp_path / "out")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["HopperHop"]["RARL"]["worst_case_return"] == {"mean": 5.0, "sem": None, "n": 1}
+    assert summary["WalkerRun"]["RARL"]["final_robustness"]["n"] == 1
+    assert summary["WalkerRun"]["RARL"]["worst_case_return"]["n"] == 1
+    assert any(
+        "seed_1's final robustness is not finite; left out of the final" in note for note in result.notes
+    )
+    for table in ("robustness", "stability", "worst_case"):  # Table II's order, not the alphabet's
+        assert (tmp_path / "out" / f"{table}.md").read_text().splitlines()[
+            0
+        ] == "| Method | WalkerRun | HopperHop |"
