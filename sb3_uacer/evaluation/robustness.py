@@ -333,7 +333,16 @@ class RobustnessRecord:
 
 def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
     """Read a record written by :meth:`RobustnessRecord.save` (e.g. by :class:`RobustnessEvalCallback`)."""
-    with np.load(path, allow_pickle=False) as data:
+    not_a_record = f"{path} is not a robustness record (the .npz file RobustnessRecord.save writes)"
+    try:
+        loaded = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError) as error:  # numpy's words for a file of another kind
+        raise ValueError(f"{not_a_record}: {error}") from None
+    if not isinstance(loaded, np.lib.npyio.NpzFile) or "version" not in loaded.files:
+        raise ValueError(not_a_record)
+    with loaded as data:
         if int(data["version"]) != _RECORD_VERSION:
             raise ValueError(
                 f"{path}: record version {int(data['version'])}, this code reads {_RECORD_VERSION}"

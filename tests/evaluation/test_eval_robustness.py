@@ -280,7 +280,7 @@ def _assert_records_equal(actual: RobustnessRecord, expected: RobustnessRecord) 
         np.testing.assert_array_equal(getattr(actual, field), getattr(expected, field))
 
 
-def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid):
+def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid, tmp_path, monkeypatch):
     model, _ = make_model()
     with pytest.raises(
         ValueError, match=r"^a robustness grid varies two parameters, got 'mass' on both axes$"
@@ -288,6 +288,13 @@ def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid):
         RobustnessGrid("mass", (1.0,), "mass", (2.0,))
     with pytest.raises(ValueError, match=r"^the robustness grid's 'mass' axis has no values$"):
         RobustnessGrid("mass", (), "length", (1.0,))
+    monkeypatch.chdir(tmp_path)  # files of other kinds at record_path
+    (tmp_path / "config.yml").write_text("a: 1")
+    np.save(tmp_path / "array.npy", np.ones(3))
+    np.savez(tmp_path / "other.npz", x=np.ones(3))
+    for name in ("config.yml", "array.npy", "other.npz"):
+        with pytest.raises(ValueError, match=rf"^{name} is not a robustness record \(the .npz file"):
+            RobustnessEvalCallback(pendulum_view(), small_grid, record_path=name)
     with pytest.raises(ValueError, match=r"^deterministic must be True or False, got 'yes'$"):
         RobustnessEvalCallback(pendulum_view(), small_grid, deterministic="yes")
     with pytest.raises(ValueError, match=r"^n_eval_episodes must be an integer >= 1, got 0$"):
