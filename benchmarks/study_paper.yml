@@ -50,5 +50,8 @@ threads_per_run: 1
 # A checkpoint every 5 iterations, after each robustness evaluation: the two models (~13 MB each,
 # written whole) are most of a checkpoint, ~5 GB per run if written every iteration, ~1 GB so;
 # a crashed run redoes at most 4 iterations (benchmarks/checkpoint_cost.md).
+# Logs in csv only: TensorBoard's writer (without TensorFlow) reopens its event file for each
+# scalar, ~7,000 opens per run for numbers progress.csv already has.
 params: ["protagonist.precision:bf16", "adversary.precision:bf16", "evaluation.protocol:reference",
-         "evaluation.episode_seeds:per_sweep", "evaluation.n_envs:11", "checkpoint_every:5"]
+         "evaluation.episode_seeds:per_sweep", "evaluation.n_envs:11", "checkpoint_every:5",
+         "log_formats:[csv]"]

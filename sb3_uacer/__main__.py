@@ -21,6 +21,7 @@ import yaml
 
 from sb3_uacer import experiment, report, sweep, video
 from sb3_uacer.common.allocator import keep_freed_memory
+from sb3_uacer.common.files import write_atomic
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import RobustnessEvalCallback, worst_case
 
@@ -263,7 +264,7 @@ def _worst_case_command(args: argparse.Namespace) -> int:
         device=args.device,
         attacker=attacker,
     )
-    (args.run_dir / "worst_case.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+    write_atomic(args.run_dir / "worst_case.json", json.dumps(result.to_dict(), indent=2) + "\n")
     print(
         f"worst-case return {result.mean_return:.1f} +/- {result.std_return:.1f}: {args.run_dir / 'worst_case.json'}"
     )

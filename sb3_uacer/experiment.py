@@ -7,17 +7,20 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     label: rarl                 # optional: the run's name in its folder and in reports (default: the file's stem)
     n_iterations: 200
     episodes_per_agent: 5
-    protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs as a mapping)
+    protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs: a mapping, or the
+                                # zoo's string "dict(net_arch=[256], activation_fn=nn.ReLU)")
     adversary: {...}
     evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}   # protocol: physical | reference
                                 # n_envs: episodes in lockstep (RobustnessEvalCallback)
     checkpoint_every: 1         # optional: iterations between checkpoints (and after the last)
+    log_formats: [csv]          # optional: SB3 logger formats (default csv, and tensorboard where installed)
 
 A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was used), ``command.txt``,
 ``robustness.npz``, ``checkpoint/`` (every ``checkpoint_every`` iterations), ``logs/`` (csv and
 tensorboard per agent) and the final ``protagonist.zip`` / ``adversary.zip``: the layout
 ``sb3_uacer.evaluation.report`` reads.
-Files are read with ``yaml.safe_load``; nothing in a config is evaluated.
+Files are read with ``yaml.safe_load`` and the zoo's policy_kwargs strings with ``ast``; nothing in a
+config is evaluated.
 """
 
 from __future__ import annotations
@@ -26,13 +29,12 @@ import ast
 import copy
 import inspect
 import json
-import os
 import re
 import shlex
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch as th
 import yaml
@@ -40,6 +42,8 @@ from stable_baselines3 import SAC
 
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
+from sb3_uacer.common.checks import is_integer, is_number
+from sb3_uacer.common.files import publish, write_atomic
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.config_files import find_config
@@ -71,7 +75,10 @@ KEYS: dict[str, type | tuple[type, ...]] = {
     "adversary": dict,
     "evaluation": dict,
     "checkpoint_every": int,
+    "log_formats": list,
 }
+LOG_FORMATS = ("csv", "tensorboard", "json", "log", "stdout")
+"""SB3's logger formats (``stable_baselines3.common.logger.make_output_format``)."""
 EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "every_iterations": int,
     "n_eval_episodes": int,
@@ -80,6 +87,16 @@ EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "n_envs": int,
     "episode_seeds": str,
 }
+AGENTS: tuple[AgentName, ...] = ("protagonist", "adversary")
+RUN_ARGUMENTS = ("policy", "env", "seed", "device")
+"""The algorithm's arguments that the run sets (``--seed``, ``--device``), not its config."""
+TORCH_NN = ("nn", "th.nn", "torch.nn")
+"""The spellings of ``torch.nn`` in an ``activation_fn`` (the zoo's ``nn.ReLU``; its ``th`` is torch)."""
+ZOO_MAPPING = "a mapping, or the zoo's string of one ('dict(key=value, ...)' or '{...}')"
+ZOO_VALUES = (
+    "literals (numbers, strings, lists, True, None, ...), dict(key=value, ...) or {...} of them, "
+    "and for activation_fn nn.X, th.nn.X or torch.nn.X"
+)
 DEFAULTS: dict[str, Any] = {
     "method_kwargs": {},
     "algo": "uacer_sac",
@@ -180,6 +197,74 @@ def set_param(config: dict[str, Any], assignment: str, source: str = "-params") 
     target[leaf] = param_value(key, raw, source)
 
 
+def zoo_kwargs(where: str, text: str) -> dict[str, Any]:
+    """The zoo's string of keyword arguments, ``"dict(net_arch=[8], activation_fn=nn.Tanh)"`` or
+    ``"{'net_arch': [8]}"``, as the mapping it reads as; ``where`` names it in errors.
+
+    The zoo evaluates the string; here ``ast`` reads it, and takes only ``ZOO_VALUES``: an
+    ``activation_fn`` name stays text (``"nn.Tanh"``), for ``activation_class``.
+    """
+    try:
+        node = ast.parse(text.strip(), mode="eval").body
+    except (SyntaxError, ValueError, MemoryError, RecursionError) as error:
+        problem = error.msg if isinstance(error, SyntaxError) else error
+        raise ConfigError(f"{where}: cannot read {text!r}: {problem}") from None
+    value = _zoo_value(where, node) if isinstance(node, ast.Call | ast.Dict) else None
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be {ZOO_MAPPING}, got {text!r}")
+    return value
+
+
+def _zoo_value(where: str, node: ast.expr, key: str | None = None) -> Any:
+    """The value of ``node`` in a zoo string (see ``zoo_kwargs``); ``key``: the one it is the value of."""
+    if key == "activation_fn" and isinstance(node, ast.Name | ast.Attribute):
+        return ast.unparse(node)
+    if (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Name)
+        and node.func.id == "dict"
+        and not node.args
+        and all(keyword.arg is not None for keyword in node.keywords)
+    ):
+        items = [(keyword.arg, keyword.value) for keyword in node.keywords]
+    elif isinstance(node, ast.Dict) and None not in node.keys:  # None: a ** entry
+        names = cast(list[ast.expr], node.keys)
+        items = [(_zoo_literal(where, name), value) for name, value in zip(names, node.values, strict=True)]
+    else:
+        return _zoo_literal(where, node)
+    return {name: _zoo_value(f"{where}.{name}", value, name) for name, value in items}
+
+
+def _zoo_literal(where: str, node: ast.expr) -> Any:
+    try:
+        return ast.literal_eval(node)
+    except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+        raise ConfigError(f"{where}: {ast.unparse(node)!r} is not allowed; allowed: {ZOO_VALUES}") from None
+
+
+def activation_class(spelling: object) -> type[th.nn.Module]:
+    """The ``torch.nn`` class that ``spelling`` names: ``nn.X``, ``th.nn.X`` or ``torch.nn.X`` (the zoo's
+    ``activation_fn=nn.ReLU``) with ``X`` an ``nn.Module`` class; anything else is a ValueError."""
+    module, _, name = str(spelling).rpartition(".")
+    activation = getattr(th.nn, name, None) if isinstance(spelling, str) and module in TORCH_NN else None
+    if not (isinstance(activation, type) and issubclass(activation, th.nn.Module)):
+        raise ValueError(
+            "activation_fn must be nn.X, th.nn.X or torch.nn.X with X a torch.nn.Module class "
+            f"(nn.ReLU, nn.Tanh, ...), got {spelling!r}"
+        )
+    return activation
+
+
+def _read_zoo_strings(where: str, entry: dict[str, Any]) -> None:
+    """Each agent's ``policy_kwargs`` that is the zoo's string as the mapping it reads as, in place."""
+    for agent in AGENTS:
+        settings = entry.get(agent)
+        if isinstance(settings, dict) and isinstance(settings.get("policy_kwargs"), str):
+            settings["policy_kwargs"] = zoo_kwargs(
+                f"{where}: {agent}.policy_kwargs", settings["policy_kwargs"]
+            )
+
+
 def task_name(name: str) -> str:
     """``name`` as a key of ``TASKS``: registered ids (``sb3_uacer/WalkerRun-v0``, also a view's) and
     dm_control-style spellings (``walker-run``, ``cartpole-swingup_sparse``) work too."""
@@ -222,12 +307,17 @@ def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict
     if task not in document:
         listed = [key for key in document if key in TASKS]
         raise ConfigError(f"{path}: no entry for task {task!r}; the file has {', '.join(listed)}")
-    _refuse_glued_keys(f"{path} [{task}]", document[task])
+    where = f"{path} [{task}]"
+    if not isinstance(document[task], dict):
+        kind = type(document[task]).__name__
+        raise ConfigError(f"{where}: expected a mapping of settings (method, algo, ...), got {kind}")
+    _refuse_glued_keys(where, document[task])
     # one copy per key: YAML anchors share objects between the agents, and one deepcopy keeps them shared
     entry = {key: copy.deepcopy(value) for key, value in {**DEFAULTS, **document[task]}.items()}
+    _read_zoo_strings(where, entry)  # each string as a mapping before -params: the next may set a key of it
     for assignment in params:
         set_param(entry, assignment)
-    where = f"{path} [{task}]"
+        _read_zoo_strings(where, entry)
     if "method" not in entry:
         raise ConfigError(f"{where}: missing key 'method'; allowed: {', '.join(sorted(METHODS))}")
     _check_types(where, entry, KEYS)
@@ -239,6 +329,11 @@ def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict
         for key, value in values.items():
             if types[key] is int and value < 1:  # every integer key is a count
                 raise ConfigError(f"{place}: {key} must be >= 1, got {value}")
+    for log_format in entry.get("log_formats", []):
+        if log_format not in LOG_FORMATS:
+            raise ConfigError(
+                f"{where}: log_formats must list formats of {', '.join(LOG_FORMATS)}, got {log_format!r}"
+            )
     protocol = entry["evaluation"].get("protocol", "physical")
     if protocol not in PROTOCOLS:
         raise ConfigError(
@@ -251,9 +346,74 @@ def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict
         )
     if entry["algo"] not in ALGOS:
         raise ConfigError(f"{where}: unknown algo {entry['algo']!r}; allowed: {', '.join(sorted(ALGOS))}")
-    entry.setdefault("label", path.stem)  # sac.yml -> sac, qarl_uacer.yml -> qarl_uacer
+    label = entry.setdefault("label", path.stem)  # sac.yml -> sac, qarl_uacer.yml -> qarl_uacer
+    if not label or label.startswith(".") or "/" in label or "\\" in label:
+        raise ConfigError(
+            f"{where}: label must be a folder name (not empty, no '/' or '\\', not starting with '.'), "
+            f"got {label!r}"
+        )
     entry["source"] = where
+    method = config_method(entry)
+    for agent in AGENTS if method.needs_adversary else ("protagonist",):
+        _check_agent(entry, method, agent)
+    try:
+        method.check_settings(task, {agent: entry[agent] for agent in AGENTS})
+    except ValueError as error:
+        raise ConfigError(f"{where}: {error}") from None
     return entry
+
+
+def config_method(config: dict[str, Any]) -> AdversarialMethod:
+    """``config``'s method built with its ``method_kwargs``, which the method checks; a bad one is a
+    ``ConfigError`` that names the config and the key (``load_config`` builds one to check them)."""
+    name, kwargs, where = config["method"], config["method_kwargs"], config["source"]
+    method = METHODS[name]
+    allowed = sorted(inspect.signature(method).parameters)
+    unknown = [key for key in kwargs if key not in allowed]
+    if unknown:
+        raise ConfigError(
+            f"{where} method_kwargs: unknown key {unknown[0]!r}; allowed for method {name!r}: "
+            f"{', '.join(allowed) or 'none'}"
+        )
+    try:
+        return method(**kwargs)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{where} method_kwargs: {error}") from None
+
+
+def _check_agent(config: dict[str, Any], method: HasPolicyKwargs, agent: AgentName) -> None:
+    """What can be checked of ``agent``'s settings without building it: the keys (the algorithm's
+    arguments), strings where a number belongs, ``activation_fn`` and the policy's keys (where the policy
+    names its arguments: SB3's ``SAC`` with ``ActorChoicePolicy`` passes them on, checked when built)."""
+    where, algo, settings = config["source"], ALGOS[config["algo"]], config[agent]
+    parameters = inspect.signature(algo).parameters
+    allowed = sorted(name for name in parameters if name not in RUN_ARGUMENTS and not name.startswith("_"))
+    for key, value in settings.items():
+        if key not in allowed:
+            raise ConfigError(
+                f"{where} {agent}: unknown key {key!r}; allowed (arguments of {algo.__name__}): "
+                f"{', '.join(allowed)}"
+            )
+        if isinstance(value, str) and is_number(parameters[key].default):
+            raise ConfigError(f"{where}: {agent}.{key} must be a number, got {value!r}")
+    policy_kwargs = settings.get("policy_kwargs", {})
+    if not isinstance(policy_kwargs, dict):
+        raise ConfigError(f"{where}: {agent}.policy_kwargs must be {ZOO_MAPPING}, got {policy_kwargs!r}")
+    if "activation_fn" in policy_kwargs:
+        try:
+            activation_class(policy_kwargs["activation_fn"])
+        except ValueError as error:
+            raise ConfigError(f"{where}: {agent}.policy_kwargs.{error}") from None
+    policy, kwargs = agent_policy(algo, method, agent, settings)
+    policy_class = algo.policy_aliases[policy] if isinstance(policy, str) else policy
+    arguments = inspect.signature(policy_class).parameters
+    if all(argument.kind is not argument.VAR_KEYWORD for argument in arguments.values()):
+        allowed = sorted(set(arguments) - {"observation_space", "action_space", "lr_schedule"})
+        unknown = [key for key in kwargs["policy_kwargs"] if key not in allowed]
+        if unknown:
+            raise ConfigError(
+                f"{where} {agent}.policy_kwargs: unknown key {unknown[0]!r}; allowed: {', '.join(allowed)}"
+            )
 
 
 def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
@@ -274,8 +434,8 @@ def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
     return make
 
 
-RESUMABLE_CHANGES = ("n_iterations", "checkpoint_every")
-"""The config keys a resumed run may change: the budget and the checkpoint spacing."""
+RESUMABLE_CHANGES = ("n_iterations", "checkpoint_every", "log_formats")
+"""The config keys a resumed run may change: the budget, the checkpoint spacing and the log formats."""
 
 
 def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -312,6 +472,9 @@ def changed_settings(saved: dict[str, Any], config: dict[str, Any]) -> list[str]
 
 
 def run_folder(log_folder: str | Path, task: str, config: dict[str, Any], seed: int) -> Path:
+    """``log_folder/<task>/<label>/seed_<seed>``; a seed that is not an integer >= 0 is a ConfigError."""
+    if not is_integer(seed) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0 (it names the run's folder: seed_<n>), got {seed!r}")
     return Path(log_folder) / task / config["label"] / f"seed_{seed}"
 
 
@@ -343,6 +506,8 @@ def agent_policy(
     """
     settings = copy.deepcopy(settings)
     policy_kwargs = {**method.policy_kwargs(agent), **settings.pop("policy_kwargs", {})}
+    if isinstance(policy_kwargs.get("activation_fn"), str):  # a config's nn.Tanh
+        policy_kwargs["activation_fn"] = activation_class(policy_kwargs["activation_fn"])
     if algo is SAC and settings.get("ent_coef") == "observation":
         settings["ent_coef"] = 1.0
         policy_kwargs = observation_temperature_kwargs(policy_kwargs)
@@ -383,19 +548,14 @@ def worst_case_adversary(
 def _make_agent(
     config: dict[str, Any],
     algo: type,
-    method: type[AdversarialMethod],
+    method: HasPolicyKwargs,
     agent: AgentName,
     env: OpponentView,
     seed: int,
     device: str,
 ) -> Any:
-    """``agent``'s model; a bad setting is a ``ConfigError`` that names its key (``protagonist.learning_rate``)."""
+    """``agent``'s model; a setting it refuses is a ``ConfigError`` that names the agent."""
     policy, settings = agent_policy(algo, method, agent, config[agent])
-    defaults = inspect.signature(algo).parameters
-    for key, value in settings.items():
-        default = defaults[key].default if key in defaults else None
-        if isinstance(value, str) and isinstance(default, int | float) and not isinstance(default, bool):
-            raise ConfigError(f"{config['source']}: {agent}.{key} must be a number, got {value!r}")
     try:
         return algo(policy, env, seed=seed, device=device, **settings)
     except (TypeError, ValueError, AssertionError) as error:  # SB3 checks some settings with assert
@@ -412,7 +572,7 @@ def build_trainer(
 ) -> AdversarialTrainer:
     """The two models on their views and the trainer, as ``config`` (from ``load_config``) says."""
     algo = ALGOS[config["algo"]]
-    method = METHODS[config["method"]]
+    method = config_method(config)
     protagonist = _make_agent(
         config, algo, method, "protagonist", ProtagonistView(task_env(task, config)), seed, device
     )
@@ -423,8 +583,7 @@ def build_trainer(
     return AdversarialTrainer(
         protagonist,
         adversary,
-        method=config["method"],
-        method_kwargs=config["method_kwargs"],
+        method=method,
         n_iterations=config["n_iterations"],
         episodes_per_agent=config["episodes_per_agent"],
         adversary_first=config["adversary_first"],
@@ -453,9 +612,15 @@ def train(
     checkpoint = folder / "checkpoint"
     callbacks = _callbacks(task, config, folder, seed)
     options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
+    if "log_formats" in config:  # else the trainer's default (a resume: the run's own)
+        options["log_formats"] = config["log_formats"]
     if resume:
         if not (checkpoint / "LATEST").is_file():
-            raise ConfigError(f"--resume: no checkpoint in {checkpoint}")
+            kept = (folder / "robustness.npz").is_file() or (folder / "protagonist.zip").is_file()
+            raise ConfigError(
+                f"--resume: no checkpoint in {checkpoint}"
+                + (f"; {folder} holds results of a run that cannot continue without it" if kept else "")
+            )
         saved = folder / "config.json"
         changes = changed_settings(json.loads(saved.read_text())["config"], config) if saved.is_file() else []
         if changes:
@@ -482,7 +647,7 @@ def train(
         "n_critics": n_critics,
         "config": config,
     }
-    (folder / "config.json").write_text(json.dumps(meta, indent=2, default=str))
+    write_atomic(folder / "config.json", json.dumps(meta, indent=2, default=str))  # a resume reads it
     with (folder / "command.txt").open("a") as handle:
         handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
     with trainer:
@@ -490,5 +655,5 @@ def train(
     for agent, model in trainer.models.items():  # whole or not at all: a finished run is one with both
         partial = folder / f".{agent}.partial.zip"
         model.save(partial)
-        os.replace(partial, folder / f"{agent}.zip")
+        publish(partial, folder / f"{agent}.zip")
     return trainer, folder

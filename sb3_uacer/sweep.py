@@ -5,7 +5,7 @@ A study file (YAML, read with ``yaml.safe_load``) names the runs: one per config
     output: runs/study             # required: the log folder of every run (<output>/<task>/<label>/seed_<n>/)
     configs: [zoo_configs/adversarial/sac.yml, zoo_configs/adversarial/qarl_uacer.yml]  # required
     tasks: [Pendulum, walker-run]  # required: names of sb3_uacer.envs.TASKS (dm_control spellings work)
-    seeds: [0, 1, 2]               # required: integers
+    seeds: [0, 1, 2]               # required: integers >= 0
     n_iterations: 30               # optional: every run's budget, over the configs' and params'
     params: ["protagonist.learning_starts:500"]          # optional: key:value overrides of every run,
                                                          # as `train -params`
@@ -24,9 +24,12 @@ A variant is a list of overrides, each a ``key:value`` string (as ``-params``) o
 mapping (YAML values); its runs are labelled ``<the config's label>_<variant>`` unless it sets ``label``.
 
 Relative paths (output, configs, report) are relative to the current folder, as in every other command,
-not to the study file's folder. Everything is checked before the first run starts: the keys and their
-types, every config with every task and the params (``experiment.load_config``), and that no two runs
-share a folder.
+not to the study file's folder. What can be checked without building a run is checked before the first
+run starts: the keys and their types, the seeds and the device, every config with every task and the
+params (``experiment.load_config``: the keys of the config, of its agents and of their policy_kwargs,
+and the method_kwargs, which the method's constructor checks), and that no two runs share a folder.
+What needs a run's env or agents built (the values of env_kwargs, of the agents' settings, of the
+policy_kwargs of SB3's SAC with QARL or MixedNE-LD) fails at run time, in that run's sweep.log.
 
 Each run trains in its own process (``experiment.train``) with its output, and the traceback if it fails,
 in ``<run folder>/sweep.log``; a failed run does not stop the others. A run is finished when its
@@ -34,7 +37,10 @@ checkpoint reached n_iterations and its final models (``protagonist.zip``, and `
 has an adversary) were saved after that checkpoint. Finished runs are skipped, runs with a checkpoint
 resume from it, and a folder without a checkpoint (a run killed or failed in its first iteration) is
 emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
-failed runs. Run one sweep per output folder at a time.
+failed runs. Run one sweep per output folder at a time. A folder whose checkpoint is gone but that
+holds final models is never emptied: with a record that reached n_iterations it is finished (so a
+finished run's ``checkpoint/``, most of its disk, ~77 GB over the paper's study by estimate, may be
+removed), otherwise its resume fails and says so.
 
 Ctrl-C or SIGTERM (a scheduler) stops a local sweep with exit status 130 and its runs' processes with
 it: each unwinds (a checkpoint or final model being written is discarded, the previous checkpoint
@@ -86,6 +92,7 @@ from sb3_uacer.adversarial.trainer import LATEST
 from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.config_files import find_config
 from sb3_uacer.envs import TASKS
+from sb3_uacer.evaluation.robustness import load_robustness_record
 
 if TYPE_CHECKING:
     from sb3_uacer.evaluation.report import Report
@@ -258,6 +265,11 @@ def load_study(path: str | Path) -> Study:
             )
     tasks = [_task(path, "tasks", name) for name in _items(path, "tasks", document["tasks"], str)]
     seeds = _items(path, "seeds", document["seeds"], int)
+    negative = [seed for seed in seeds if seed < 0]
+    if negative:
+        raise StudyError(
+            f"{path}: seeds must be integers >= 0 (each names its runs' folders: seed_<n>), got {negative[0]}"
+        )
     for key, values in (("tasks", tasks), ("seeds", seeds)):
         repeated = sorted({value for value in values if values.count(value) > 1})
         if repeated:
@@ -273,7 +285,10 @@ def load_study(path: str | Path) -> Study:
     variants = _variants(path, document)
 
     output = Path(document["output"]).absolute()
-    device = document.get("device", "auto")
+    try:
+        device = experiment.check_device(document.get("device", "auto"))
+    except experiment.ConfigError as error:
+        raise StudyError(f"{path}: {error}") from None
     runs: list[Run] = []
     owners: dict[Path, str] = {}
     for config_path in configs:
@@ -319,7 +334,17 @@ def plan(run: Run) -> tuple[Action, int]:
     """
     latest = run.folder / "checkpoint" / LATEST
     if not latest.is_file():
-        return ("restart" if run.folder.exists() else "start"), 0
+        if not run.folder.exists():
+            return "start", 0
+        if not (run.folder / "protagonist.zip").is_file():  # killed before its first checkpoint
+            return "restart", 0
+        try:  # final models without a checkpoint: a finished run whose checkpoint/ was removed
+            last = int(load_robustness_record(run.folder / "robustness.npz").iterations.max(initial=0))
+        except (OSError, ValueError, KeyError):
+            last = 0
+        if last >= run.n_iterations:
+            return "skip", last
+        return "resume", 0  # fails, naming the missing checkpoint; the results stay
     try:
         state = json.loads((latest.parent / latest.read_text().strip() / "trainer.json").read_text())
         iteration, agents = int(state["iteration"]), list(state["models"])

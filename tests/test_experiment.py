@@ -1,12 +1,14 @@
 """Adversarial runs from the YAML configs: the CLI end to end, config errors, every config builds."""
 
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from sb3_uacer import experiment
 from sb3_uacer.adversarial import AdversarialTrainer, MixedNEActor, PreconditionedSGLD
@@ -117,7 +119,7 @@ def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Pa
         experiment.ConfigError,
         match=r"--resume: .*sac.yml \[Pendulum\] differs from the run's own config \(.*config.json\): "
         r"env_kwargs.horizon: 30 -> 40; protagonist.learning_rate: 0.001 -> 0.5\. Resume with the run's "
-        r"settings \(--params key:value sets one; only n_iterations, checkpoint_every may change\)",
+        r"settings \(--params key:value sets one; only n_iterations, checkpoint_every, log_formats may change\)",
     ):
         experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=changed, resume=True)
     assert {name: (run / name).read_text() for name in written} == written
@@ -191,14 +193,68 @@ def test_changed_settings_take_a_missing_method_option_as_the_value_older_runs_u
 
 
 def test_a_run_whose_agents_cannot_be_built_writes_nothing(tmp_path: Path) -> None:
-    with pytest.raises(experiment.ConfigError, match="bad protagonist settings"):
+    with pytest.raises(experiment.ConfigError, match="bad protagonist settings: unknown aggregation 'bogus'"):
         experiment.train(
             "zoo_configs/adversarial/sac.yml",
             "Pendulum",
             log_folder=tmp_path,
-            params=["protagonist.gama:0.9"],
+            params=["protagonist.aggregation:bogus"],
         )
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("path", "params", "message"),
+    [
+        (
+            "rarl.yml",
+            ["method_kwargs:{x: 1}"],
+            r"rarl.yml \[Pendulum\] method_kwargs: unknown key 'x'; allowed for method 'rarl': none",
+        ),
+        (
+            "qarl_uacer.yml",
+            ["method_kwargs.teacher_kwargs:{rate: -1}"],
+            r"qarl_uacer.yml \[Pendulum\] method_kwargs: teacher_kwargs: rate=-1 must be a finite number > 0",
+        ),
+        (
+            "qarl_uacer.yml",
+            ["adversary.ent_coef:auto"],
+            r"qarl_uacer.yml \[Pendulum\]: QARL's adversary takes its entropy temperature from the "
+            r"observation: adversary.ent_coef must be 'observation', got 'auto'",
+        ),
+    ],
+)
+def test_bad_method_settings_are_refused_before_anything_is_written(
+    tmp_path: Path, path: str, params: list[str], message: str
+) -> None:
+    with pytest.raises(experiment.ConfigError, match=message):
+        experiment.train(f"zoo_configs/adversarial/{path}", "Pendulum", log_folder=tmp_path, params=params)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("label", ["../../../escaped", "", ".", "..", ".hidden", "a/b", "a\\b"])
+def test_a_label_that_is_not_a_folder_name_is_refused(tmp_path: Path, label: str) -> None:
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"sac.yml \[Pendulum\]: label must be a folder name \(not empty, no '/' or '\\', not starting "
+        rf"with '.'\), got {re.escape(repr(label))}$",
+    ):
+        experiment.train(
+            "zoo_configs/adversarial/sac.yml",
+            "Pendulum",
+            log_folder=tmp_path / "logs",
+            params=[f"label:{label!r}"],
+        )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_seed_that_cannot_name_a_folder_is_refused() -> None:
+    config = experiment.load_config("zoo_configs/adversarial/sac.yml", "Pendulum")
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"seed must be an integer >= 0 \(it names the run's folder: seed_<n>\), got -1",
+    ):
+        experiment.run_folder("logs", "Pendulum", config, -1)
 
 
 def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_spaces_checkpoints(
@@ -242,7 +298,25 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
             ["evaluation.every:2"],
             r"evaluation: unknown key 'every'; allowed: deterministic, episode_seeds, every_iterations",
         ),
-        (["protagonist.learnin_rate:0.1"], r"bad protagonist settings: .*learnin_rate"),
+        (
+            ["protagonist.learnin_rate:0.1"],
+            r"\[Pendulum\] protagonist: unknown key 'learnin_rate'; allowed \(arguments of UACERSAC\): "
+            r"action_noise, actor_learning_starts,",
+        ),
+        (["adversary.seed:3"], r"\[Pendulum\] adversary: unknown key 'seed'; allowed"),
+        (
+            ["protagonist.policy_kwargs.n_critic:3"],
+            r"\[Pendulum\] protagonist.policy_kwargs: unknown key 'n_critic'; allowed: activation_fn, "
+            r"actor_class,",
+        ),
+        (
+            ["method_kwargs:{x: 1}"],
+            r"\[Pendulum\] method_kwargs: unknown key 'x'; allowed for method 'rarl': none",
+        ),
+        (
+            ["method:qarl", "method_kwargs:{seed: s}"],
+            r"\[Pendulum\] method_kwargs: seed must be an integer >= 0, got 's'",
+        ),
         (
             ["protagonist.learning_rate:fast"],
             r"\[Pendulum\]: protagonist.learning_rate must be a number, got 'fast'",
@@ -264,6 +338,11 @@ def test_the_evaluation_runs_n_envs_episodes_in_lockstep_and_checkpoint_every_sp
         ),
         (["env_kwargs:{bodies: [pole]}"], r"\[Pendulum\]: env_kwargs .*unexpected keyword argument 'bodies'"),
         (["evaluation.n_eval_episodes:-1"], r"\[Pendulum\] evaluation: n_eval_episodes must be >= 1, got -1"),
+        (
+            ["log_formats:[csv, tb]"],
+            r"\[Pendulum\]: log_formats must list formats of csv, tensorboard, json, log, stdout, got 'tb'",
+        ),
+        (["log_formats:csv"], r"\[Pendulum\]: log_formats must be list, got 'csv'"),
     ],
 )
 def test_config_errors_name_the_file_the_key_and_the_allowed_values(params: list[str], message: str) -> None:
@@ -273,6 +352,19 @@ def test_config_errors_name_the_file_the_key_and_the_allowed_values(params: list
     assert str(error.value).startswith("-params: ") or path in str(
         error.value
     )  # a -params error names -params
+
+
+def test_a_run_logs_in_the_configs_formats_and_a_resume_may_change_them(tmp_path: Path) -> None:
+    config = "zoo_configs/adversarial/sac.yml"
+    params = [*TINY, "log_formats:[csv]"]
+    experiment.train(
+        config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=params, progress_bar=False
+    )
+    logs = tmp_path / "Pendulum" / "sac" / "seed_0" / "logs" / "protagonist"
+    assert sorted(path.name for path in logs.iterdir()) == ["progress.csv"]  # no TensorBoard events
+    more = [*TINY, "log_formats:[csv, json]"]
+    experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=more, resume=True)
+    assert (logs / "progress_resumed_1.json").is_file()
 
 
 def test_a_key_glued_to_its_value_in_a_file_is_named(tmp_path: Path) -> None:
@@ -290,6 +382,14 @@ def test_a_key_glued_to_its_value_in_a_file_is_named(tmp_path: Path) -> None:
         ("Pendulum: {method: rarl", r"bad.yml: cannot read the config: while parsing a flow mapping"),
         ("- Pendulum\n- rarl\n", r"bad.yml: expected a mapping of task names to settings, got list"),
         ("Pendulum: {n_iterations: 3}\n", r"bad.yml \[Pendulum\]: missing key 'method'; allowed: cat, "),
+        (
+            "Pendulum: [1, 2]\n",
+            r"bad.yml \[Pendulum\]: expected a mapping of settings \(method, algo, ...\), got list$",
+        ),
+        (
+            "Pendulum:\n",
+            r"bad.yml \[Pendulum\]: expected a mapping of settings \(method, algo, ...\), got NoneType$",
+        ),
     ],
 )
 def test_a_config_file_that_is_not_a_config_is_named_with_what_is_wrong(
@@ -367,6 +467,95 @@ def test_params_values_are_python_literals_as_in_the_zoo() -> None:
     assert trainer.adversary.lr_schedule(1.0) == pytest.approx(2.5e-4)
     assert trainer.protagonist.critic.n_critics == 2 and trainer.adversary.policy.net_arch == [8]
     assert trainer.protagonist.aggregation == make_aggregation("pessimism-dec")
+
+
+def test_policy_kwargs_in_the_zoos_string_form_are_read_not_evaluated(tmp_path: Path) -> None:
+    path = tmp_path / "zoo.yml"
+    path.write_text(
+        "Pendulum:\n  method: rarl\n  protagonist:\n"
+        '    policy_kwargs: "dict(net_arch=[8], n_critics=2, diversity=False, activation_fn=nn.Tanh)"\n'
+        "  adversary:\n    policy_kwargs: \"{'net_arch': [8], 'optimizer_kwargs': dict(eps=1e-5)}\"\n"
+    )
+    params = [
+        "protagonist.policy_kwargs.n_critics:3",  # a key of the file's string
+        "adversary.policy_kwargs:dict(net_arch=[8], n_critics=2, diversity=False, activation_fn=th.nn.ELU)",
+        "adversary.policy_kwargs.activation_fn:torch.nn.ELU",
+    ]
+    config = experiment.load_config(path, "Pendulum", params)
+    assert config["protagonist"]["policy_kwargs"] == {
+        "net_arch": [8],
+        "n_critics": 3,
+        "diversity": False,
+        "activation_fn": "nn.Tanh",
+    }
+    assert config["adversary"]["policy_kwargs"]["activation_fn"] == "torch.nn.ELU"
+    trainer = experiment.build_trainer(config, "Pendulum", device="cpu")
+    assert trainer.protagonist.critic.n_critics == 3 and trainer.adversary.critic.n_critics == 2
+    assert isinstance(trainer.protagonist.actor.latent_pi[1], torch.nn.Tanh)
+    assert isinstance(trainer.adversary.actor.latent_pi[1], torch.nn.ELU)
+    config = experiment.load_config(path, "Pendulum", ["adversary.policy_kwargs.n_critics:2"])
+    assert config["adversary"]["policy_kwargs"] == {
+        "net_arch": [8],
+        "optimizer_kwargs": {"eps": 1e-5},
+        "n_critics": 2,
+    }
+
+
+ZOO_VALUES = (
+    r"allowed: literals \(numbers, strings, lists, True, None, ...\), dict\(key=value, ...\) or \{...\}"
+)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        (
+            "dict(net_arch=__import__('os').system('x'))",
+            r"protagonist.policy_kwargs.net_arch: \"__import__\('os'\).system\('x'\)\" is not allowed; "
+            + ZOO_VALUES,
+        ),
+        (
+            "dict(optimizer_class=RMSpropTFLike)",
+            r"protagonist.policy_kwargs.optimizer_class: 'RMSpropTFLike' is not",
+        ),
+        (
+            "dict(activation_fn=nn.Tanh())",
+            r"protagonist.policy_kwargs.activation_fn: 'nn.Tanh\(\)' is not allowed",
+        ),
+        ("dict(**other)", r"protagonist.policy_kwargs: 'dict\(\*\*other\)' is not allowed"),
+        (
+            "dict(net_arch=[8]",
+            r"protagonist.policy_kwargs: cannot read 'dict\(net_arch=\[8\]': '\(' was never closed",
+        ),
+        (
+            "fast",
+            r"protagonist.policy_kwargs must be a mapping, or the zoo's string of one "
+            r"\('dict\(key=value, ...\)' or '\{...\}'\), got 'fast'",
+        ),
+        ("[8]", r"protagonist.policy_kwargs must be a mapping, or the zoo's string of one .*got \[8\]"),
+    ],
+)
+def test_a_policy_kwargs_string_with_more_than_literals_is_refused(value: str, message: str) -> None:
+    with pytest.raises(experiment.ConfigError, match=rf"rarl.yml \[Pendulum\]: {message}"):
+        experiment.load_config(
+            "zoo_configs/adversarial/rarl.yml", "Pendulum", [f"protagonist.policy_kwargs:{value}"]
+        )
+
+
+@pytest.mark.parametrize(
+    "spelling", ["nn.functional.relu", "torch.nn.functional", "nn.init", "np.tanh", "Tanh", "3"]
+)
+def test_an_activation_fn_that_is_no_torch_nn_module_class_is_refused(spelling: str) -> None:
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"rarl.yml \[Pendulum\]: protagonist.policy_kwargs.activation_fn must be nn.X, th.nn.X or "
+        r"torch.nn.X with X a torch.nn.Module class \(nn.ReLU, nn.Tanh, ...\), got ",
+    ):
+        experiment.load_config(
+            "zoo_configs/adversarial/rarl.yml",
+            "Pendulum",
+            [f"protagonist.policy_kwargs.activation_fn:{spelling}"],
+        )
 
 
 def test_params_of_one_agent_leave_the_other_alone() -> None:

@@ -38,6 +38,7 @@ def test_the_paper_study_runs_at_the_paper_budget() -> None:
         "evaluation.episode_seeds:per_sweep",
         "evaluation.n_envs:11",
         "checkpoint_every:5",
+        "log_formats:[csv]",
     )
     assert all(tuple(run.params) == expected for run in study.runs)  # the only changes of the configs
     methods = {Path(run.config).stem for run in study.runs}

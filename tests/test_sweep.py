@@ -12,12 +12,14 @@ from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from sb3_uacer import experiment, sweep
 from sb3_uacer.__main__ import main as cli
-from sb3_uacer.evaluation import load_robustness_record
+from sb3_uacer.envs import RobustnessGrid
+from sb3_uacer.evaluation import RobustnessRecord, load_robustness_record
 
 CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs" / "adversarial"
 TINY = [
@@ -98,7 +100,9 @@ def test_a_failed_run_is_reported_the_others_finish_and_resume(
 ) -> None:
     broken = tmp_path / "broken.yml"  # passes load_config; the agent cannot be built
     broken.write_text(
-        yaml.safe_dump({"Pendulum": {"method": "sac", "label": "broken", "protagonist": {"bogus_option": 1}}})
+        yaml.safe_dump(
+            {"Pendulum": {"method": "sac", "label": "broken", "protagonist": {"aggregation": "bogus"}}}
+        )
     )
     output = tmp_path / "runs"
     configs = [str(CONFIGS / "sac.yml"), str(broken)]
@@ -109,9 +113,10 @@ def test_a_failed_run_is_reported_the_others_finish_and_resume(
     log = output / "Pendulum" / "broken" / "seed_0" / sweep.LOG_FILE
     assert "1 done, 0 skipped, 1 failed" in printed
     assert (
-        f"| Pendulum/broken/seed_0 | ConfigError: {broken} [Pendulum]: bad protagonist settings:" in printed
+        f"| Pendulum/broken/seed_0 | ConfigError: {broken} [Pendulum]: bad protagonist settings: unknown "
+        "aggregation 'bogus'" in printed
     )
-    assert f"bogus_option' | {log} |" in printed
+    assert f"tdu | {log} |" in printed
     assert "Traceback (most recent call last)" in log.read_text()
     assert run_folders(output) == {run.name}
     summary = json.loads((output / "report" / "summary.json").read_text())
@@ -186,6 +191,20 @@ def test_the_plan_reads_the_checkpoint_and_the_final_models(tmp_path: Path) -> N
     assert sweep.plan(run) == ("resume", 2)  # a model from before the last checkpoint
     (run.folder / "adversary.zip").unlink()
     assert sweep.plan(run) == ("resume", 2)
+
+
+def test_a_run_whose_checkpoint_was_removed_keeps_its_results(tmp_path: Path) -> None:
+    run = sweep.Run(Path("c.yml"), "Pendulum", 0, 2, (), tmp_path, tmp_path / "Pendulum" / "x" / "seed_0")
+    record = RobustnessRecord.empty(RobustnessGrid("mass", (1.0,), "length", (1.0,)), 1, False, 0)
+    for iteration in (1, 2):
+        record = record.append(iteration, 10 * iteration, np.zeros((1, 1, 1)), 0.1)
+    record.save(run.folder / "robustness.npz")
+    assert sweep.plan(run) == ("restart", 0)  # killed before its first checkpoint: nothing to continue
+    (run.folder / "protagonist.zip").write_text("model")
+    assert sweep.plan(run) == ("skip", 2)  # finished, its checkpoint/ removed to free the disk
+    assert sweep.plan(dataclasses.replace(run, n_iterations=3)) == ("resume", 0)
+    (run.folder / "robustness.npz").write_text("torn")
+    assert sweep.plan(run) == ("resume", 0)
 
 
 def test_relative_paths_are_relative_to_the_current_folder(
@@ -276,6 +295,27 @@ VALID = {"output": "runs", "configs": [SAC], "tasks": ["Pendulum"], "seeds": [0]
         ({"params": [], "seeds": []}, r"seeds must be a non-empty list of int, got \[\]"),
         ({"seeds": [0, True]}, r"seeds must be a non-empty list of int, got \[0, True\]"),
         ({"seeds": [1, 1]}, r"seeds names 1 twice"),
+        (
+            {"seeds": [0, -1]},
+            r"seeds must be integers >= 0 \(each names its runs' folders: seed_<n>\), got -1$",
+        ),
+        ({"seeds": [0.5]}, r"seeds must be a non-empty list of int, got \[0.5\]"),
+        (
+            {"device": "bogus"},
+            r"device must be 'auto' or a torch device such as 'cpu', 'cuda' or 'cuda:0', got 'bogus'$",
+        ),
+        (
+            {"params": ["protagonist.foo:1"]},
+            r".*sac.yml \[Pendulum\] protagonist: unknown key 'foo'; allowed \(arguments of UACERSAC\): ",
+        ),
+        (
+            {"params": ["method_kwargs:{x: 1}"]},
+            r".*sac.yml \[Pendulum\] method_kwargs: unknown key 'x'; allowed for method 'sac': none$",
+        ),
+        (
+            {"params": ["label:'../up'"]},
+            r".*sac.yml \[Pendulum\]: label must be a folder name .*, got '../up'$",
+        ),
         ({"workers": 0}, r"workers must be >= 1, got 0"),
         ({"n_iterations": 2.5}, r"n_iterations must be int, got 2.5"),
         ({"configs": ["missing.yml"]}, r"configs: .*missing.yml does not exist"),
@@ -321,6 +361,22 @@ def test_a_missing_key_stops_the_command(tmp_path: Path, capsys: pytest.CaptureF
         f"error: {path}: missing key 'seeds'; required: output, configs, tasks, seeds"
         in capsys.readouterr().err
     )
+
+
+def test_a_dry_run_stops_at_what_the_runs_would_fail_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "study.yml"
+    study = {**VALID, "output": str(tmp_path / "runs"), "params": ["method:qarl", "method_kwargs:{seed: -1}"]}
+    path.write_text(yaml.safe_dump(study))
+    with pytest.raises(SystemExit) as stopped:
+        sweep.main(["--config", str(path), "--dry-run"])
+    assert stopped.value.code == 2
+    assert (
+        f"error: {path}: {SAC} [Pendulum] method_kwargs: seed must be an integer >= 0, got -1"
+        in capsys.readouterr().err
+    )
+    assert not (tmp_path / "runs").exists()
 
 
 def _die_on_seed_zero(run: sweep.Run, threads: int, results: Connection) -> None:

@@ -8,6 +8,7 @@ UACER is not a method: it is the choice of ``UACERSAC`` for the agents, on any m
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
@@ -54,6 +55,11 @@ class AdversarialMethod(ABC):
     def policy_kwargs(cls, agent: AgentName) -> dict[str, Any]:
         """Policy arguments that the method's ``agent`` must be built with (e.g. another actor class)."""
         return {}
+
+    def check_settings(self, task_name: str, settings: Mapping[AgentName, Mapping[str, Any]]) -> None:
+        """Raise a ValueError if agents built with ``settings`` (each agent's algorithm arguments, as a
+        config gives them) cannot learn ``task_name`` with this method: a config's check before anything
+        is built (``setup`` checks the models themselves)."""
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         """Called once before the first iteration (also after a resume)."""

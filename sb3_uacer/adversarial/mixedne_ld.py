@@ -64,6 +64,7 @@ from stable_baselines3.sac.policies import Actor
 
 from sb3_uacer.adversarial.methods import METHODS, AdversarialMethod, AgentName, Phase
 from sb3_uacer.adversarial.sgld import PreconditionedSGLD
+from sb3_uacer.common.checks import is_number
 from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
@@ -162,9 +163,11 @@ class MixedNEActor(Actor):
         adversary_ent_coef_learning_rate: float = 3e-4,
         **kwargs: Any,
     ) -> None:
-        if not 0.0 <= delta <= 1.0:
-            raise ValueError(f"delta (the adversary's influence) must lie in [0, 1], got {delta}")
-        if not (math.isfinite(adversary_ent_coef) and adversary_ent_coef > 0):
+        if not (is_number(delta) and 0.0 <= delta <= 1.0):
+            raise ValueError(f"delta (the adversary's influence) must be a number in [0, 1], got {delta!r}")
+        if not (
+            is_number(adversary_ent_coef) and math.isfinite(adversary_ent_coef) and adversary_ent_coef > 0
+        ):
             raise ValueError(f"adversary_ent_coef must be a finite number > 0, got {adversary_ent_coef}")
         if kwargs.get("use_sde", False):
             raise ValueError("MixedNEActor does not support use_sde=True (gSDE noise is per actor)")
@@ -308,12 +311,10 @@ class MixedNELD(AdversarialMethod):
     def __init__(
         self, delta: float = 0.1, adversary_bound: float | None = None, target_mix: str = "reference"
     ) -> None:
-        if not 0.0 <= delta <= 1.0:
-            raise ValueError(f"delta (the adversary's influence) must lie in [0, 1], got {delta}")
+        if not (is_number(delta) and 0.0 <= delta <= 1.0):
+            raise ValueError(f"delta (the adversary's influence) must be a number in [0, 1], got {delta!r}")
         if adversary_bound is not None and not (
-            isinstance(adversary_bound, int | float)
-            and math.isfinite(adversary_bound)
-            and adversary_bound >= 0
+            is_number(adversary_bound) and math.isfinite(adversary_bound) and adversary_bound >= 0
         ):
             raise ValueError(
                 f"adversary_bound must be None (the task's max_force) or a finite number >= 0, got {adversary_bound!r}"

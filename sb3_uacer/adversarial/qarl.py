@@ -17,12 +17,16 @@ trainer's ``PhaseCallback``), not from the adversary's ``-r``.
 
 from __future__ import annotations
 
+import inspect
+import math
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_uacer.adversarial.methods import METHODS, RARL, Phase
+from sb3_uacer.adversarial.methods import METHODS, RARL, AgentName, Phase
 from sb3_uacer.adversarial.qarl_teacher import PERFORMANCE_LOWER_BOUNDS, QARLTemperatureTeacher
+from sb3_uacer.common.checks import check_count, is_number
 from sb3_uacer.common.observation_temperature import uses_observation_temperature
 from sb3_uacer.envs.temperature import TemperatureEnv
 
@@ -37,6 +41,10 @@ TEACHER_TASKS = {
     "CartpoleSwingup": "cartpole",  # [choice] the dense swing-up keeps cartpole's bound
 }
 """Which of the paper's performance lower bounds (Table II) belongs to which task."""
+TEACHER_ARGUMENTS = tuple(
+    name for name in inspect.signature(QARLTemperatureTeacher).parameters if name != "performance_lower_bound"
+)
+"""The keys of ``teacher_kwargs``: the teacher's arguments but the bound, which is QARL's own."""
 
 
 class QARL(RARL):
@@ -45,7 +53,7 @@ class QARL(RARL):
     :param performance_lower_bound: the teacher's bound on the protagonist's discounted return;
         ``None``: the paper's value for the task (cartpole 10, walker 10, hopper 5, cheetah 40)
     :param teacher_kwargs: further ``QARLTemperatureTeacher`` arguments (concentrations, rate, KL bound)
-    :param seed: seeds the temperature draws; ``None``: the trainer's seed
+    :param seed: seeds the temperature draws (an integer >= 0); ``None``: the trainer's seed
     """
 
     name = "qarl"
@@ -56,13 +64,30 @@ class QARL(RARL):
         teacher_kwargs: dict[str, Any] | None = None,
         seed: int | None = None,
     ) -> None:
+        if performance_lower_bound is not None and not (
+            is_number(performance_lower_bound) and math.isfinite(performance_lower_bound)
+        ):
+            raise ValueError(
+                "performance_lower_bound must be None (the paper's value for the task) or a finite number, "
+                f"got {performance_lower_bound!r}"
+            )
         self.performance_lower_bound = performance_lower_bound
-        self.teacher_kwargs = dict(teacher_kwargs or {})
-        self.seed = seed
+        self.teacher_kwargs = _teacher_kwargs(teacher_kwargs)
+        self.seed = None if seed is None else check_count("seed", seed, minimum=0)
         self.teacher: QARLTemperatureTeacher | None = None
         self.rng: np.random.Generator | None = None
         self.temperatures: list[float] = []
         self._last_phase: Phase | None = None  # the teacher's update waits for the iteration's end
+
+    def check_settings(self, task_name: str, settings: Mapping[AgentName, Mapping[str, Any]]) -> None:
+        """A bound for ``task_name`` (given, or the paper's) and an adversary with ``ent_coef: observation``."""
+        self._lower_bound(task_name)
+        ent_coef = settings["adversary"].get("ent_coef", "auto")
+        if ent_coef != "observation":
+            raise ValueError(
+                "QARL's adversary takes its entropy temperature from the observation: adversary.ent_coef "
+                f"must be 'observation', got {ent_coef!r}"
+            )
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         # QARL needs an adversary, which the trainer checked (with its view) before any hook runs
@@ -84,17 +109,20 @@ class QARL(RARL):
         if self.rng is None:
             self.rng = np.random.default_rng(self.seed if self.seed is not None else trainer.seed)
 
+    def _lower_bound(self, task_name: str) -> float:
+        """The teacher's bound: the one given, else the paper's for ``task_name``."""
+        if self.performance_lower_bound is not None:
+            return self.performance_lower_bound
+        if task_name not in TEACHER_TASKS:
+            raise ValueError(
+                f"QARL has no paper performance lower bound for task {task_name!r} (it has "
+                f"{sorted(TEACHER_TASKS)}): pass method_kwargs=dict(performance_lower_bound=...)"
+            )
+        return PERFORMANCE_LOWER_BOUNDS[TEACHER_TASKS[task_name]]
+
     def _make_teacher(self, task_name: str) -> QARLTemperatureTeacher:
-        bound = self.performance_lower_bound
-        if bound is None:
-            if task_name not in TEACHER_TASKS:
-                raise ValueError(
-                    f"QARL has no paper performance lower bound for task {task_name!r} (it has "
-                    f"{sorted(TEACHER_TASKS)}): pass method_kwargs=dict(performance_lower_bound=...)"
-                )
-            bound = PERFORMANCE_LOWER_BOUNDS[TEACHER_TASKS[task_name]]
-        self.performance_lower_bound = bound
-        return QARLTemperatureTeacher(bound, **self.teacher_kwargs)
+        self.performance_lower_bound = self._lower_bound(task_name)
+        return QARLTemperatureTeacher(self.performance_lower_bound, **self.teacher_kwargs)
 
     def phases(self, trainer: AdversarialTrainer, iteration: int) -> list[Phase]:
         assert self.teacher is not None and self.rng is not None, "setup() comes first"
@@ -144,6 +172,27 @@ class QARL(RARL):
         if state["rng"] is not None:
             self.rng = np.random.default_rng()
             self.rng.bit_generator.state = state["rng"]
+
+
+def _teacher_kwargs(kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``kwargs`` as a dict, checked by the teacher's constructor (with a stand-in bound: the task's is
+    known only at ``setup``); anything it refuses is a ValueError that names ``teacher_kwargs``."""
+    if kwargs is None:
+        return {}
+    if not isinstance(kwargs, Mapping):
+        raise ValueError(
+            f"teacher_kwargs must be None or a mapping of QARLTemperatureTeacher arguments, got {kwargs!r}"
+        )
+    unknown = [key for key in kwargs if key not in TEACHER_ARGUMENTS]
+    if unknown:
+        raise ValueError(
+            f"teacher_kwargs: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(TEACHER_ARGUMENTS))}"
+        )
+    try:
+        QARLTemperatureTeacher(0.0, **kwargs)
+    except ValueError as error:
+        raise ValueError(f"teacher_kwargs: {error}") from None
+    return dict(kwargs)
 
 
 METHODS[QARL.name] = QARL

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.optimize import Bounds, NonlinearConstraint, minimize
 from scipy.special import digamma, gammaln, polygamma
 
-from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.checks import is_integer, is_number
 
 # Paper Table II, "performance lower bound" (the QARL code's comments give other numbers for hopper and
 # cheetah; the paper is the spec here).
@@ -137,8 +137,8 @@ class QARLTemperatureTeacher:
         _check_positive("target_concentration", target_concentration)
         _check_positive("rate", rate)
         _check_positive("max_kl", max_kl)
-        if not np.isfinite(performance_lower_bound):
-            raise ValueError(f"performance_lower_bound={performance_lower_bound} must be finite")
+        if not (is_number(performance_lower_bound) and np.isfinite(performance_lower_bound)):
+            raise ValueError(f"performance_lower_bound={performance_lower_bound!r} must be a finite number")
         if not is_integer(update_every) or update_every < 1:
             raise ValueError(f"update_every={update_every!r} must be an integer >= 1")
         self.performance_lower_bound = float(performance_lower_bound)
@@ -329,8 +329,8 @@ class QARLTemperatureTeacher:
 
 
 def _check_positive(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name}={value} must be finite and > 0")
+    if not (is_number(value) and np.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name}={value!r} must be a finite number > 0")
 
 
 def _check_record(alpha: float, discounted_return: float) -> tuple[float, float]:

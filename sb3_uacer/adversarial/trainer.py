@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
 from sb3_uacer.common.checks import check_bool, check_count
+from sb3_uacer.common.files import publish, share_like_open, write_atomic
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
@@ -451,8 +452,9 @@ class AdversarialTrainer:
     def save(self, path: str | os.PathLike, save_replay_buffers: bool = True) -> Path:
         """Write a resumable checkpoint into the folder ``path``; returns the checkpoint's folder.
 
-        The checkpoint is written to a temporary folder and published by atomically replacing the
-        ``LATEST`` pointer, so a kill at any moment leaves the previous checkpoint loadable.
+        The checkpoint is written to a temporary folder, synced to disk and published by atomically
+        replacing the ``LATEST`` pointer, so a kill (or a crash of the machine) at any moment leaves
+        the previous checkpoint loadable.
         Older checkpoints are removed once the new one is published. The replay buffers are
         written incrementally (the transitions added since the previous checkpoint in ``path``, see
         ``sb3_uacer.common.replay_checkpoint``) into ``path/replay/``, shared by the checkpoints.
@@ -464,16 +466,15 @@ class AdversarialTrainer:
             shutil.rmtree(stale, ignore_errors=True)
         name = f"checkpoint-{self.iteration:06d}"
         staging = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
+        final = root / staging.name.removeprefix(".")  # unique: never replaces a published checkpoint
         try:
+            share_like_open(staging)
             self._write_checkpoint(staging, save_replay_buffers)
+            publish(staging, final)  # on disk before LATEST names it, and before the old one goes
         except BaseException:
             shutil.rmtree(staging, ignore_errors=True)
             raise
-        final = root / staging.name.removeprefix(".")  # unique: never replaces a published checkpoint
-        staging.rename(final)
-        pointer = root / f".{LATEST}.tmp"
-        pointer.write_text(final.name)
-        os.replace(pointer, root / LATEST)
+        write_atomic(root / LATEST, final.name)
         for old in root.glob("checkpoint-*"):
             if old != final:
                 shutil.rmtree(old, ignore_errors=True)

@@ -18,6 +18,7 @@ Nothing is unpickled: segments load with ``allow_pickle=False`` and the zip's CR
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+
+from sb3_uacer.common.files import sync
 
 FORMAT = "sb3_uacer.replay_buffer"
 VERSION = 1
@@ -218,7 +221,10 @@ class ReplayCheckpointer:
                 # typed Any: mypy would otherwise match a field to savez's allow_pickle (numpy >= 2.1)
                 segment: dict[str, Any] = {field: array[start:stop] for field, array in fields.items()}
                 np.savez(stream, **segment)
+                stream.flush()
+                os.fsync(stream.fileno())  # on disk before a checkpoint that names it is published
             segments.append({"file": file, "start": start, "stop": stop})
+        sync(directory)
         manifest = {
             "format": FORMAT,
             "version": VERSION,

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import io
 import os
-import tempfile
 import time
 import warnings
 from collections.abc import Sequence
@@ -29,6 +29,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
 
 from sb3_uacer.common.checks import check_bool, check_count
+from sb3_uacer.common.files import write_atomic
 from sb3_uacer.common.registry import check_choice
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
@@ -297,38 +298,32 @@ class RobustnessRecord:
         )
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the record as ``.npz`` atomically (a temporary file, then ``os.replace``): a crash leaves
-        the previous complete record, never a torn one."""
+        """Write the record as ``.npz`` atomically (:func:`~sb3_uacer.common.files.write_atomic`): a
+        crash leaves the previous complete record, never a torn one."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         grid = self.grid
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", delete=False) as file:
-            try:
-                np.savez(
-                    file,
-                    version=_RECORD_VERSION,
-                    rows=grid.rows,
-                    row_values=np.array(grid.row_values),
-                    columns=grid.columns,
-                    column_values=np.array(grid.column_values),
-                    n_eval_episodes=self.n_eval_episodes,
-                    deterministic=self.deterministic,
-                    seed=self.seed,
-                    iterations=self.iterations,
-                    timesteps=self.timesteps,
-                    robustness=self.robustness,
-                    returns=self.returns,
-                    sweep_seconds=self.sweep_seconds,
-                    protocol=self.protocol,
-                    n_envs=self.n_envs,
-                    episode_seeds=self.episode_seeds,
-                )
-                file.flush()
-                os.fsync(file.fileno())
-            except BaseException:
-                os.unlink(file.name)
-                raise
-        os.replace(file.name, path)
+        buffer = io.BytesIO()  # ~1 KB per evaluation
+        np.savez(
+            buffer,
+            version=_RECORD_VERSION,
+            rows=grid.rows,
+            row_values=np.array(grid.row_values),
+            columns=grid.columns,
+            column_values=np.array(grid.column_values),
+            n_eval_episodes=self.n_eval_episodes,
+            deterministic=self.deterministic,
+            seed=self.seed,
+            iterations=self.iterations,
+            timesteps=self.timesteps,
+            robustness=self.robustness,
+            returns=self.returns,
+            sweep_seconds=self.sweep_seconds,
+            protocol=self.protocol,
+            n_envs=self.n_envs,
+            episode_seeds=self.episode_seeds,
+        )
+        write_atomic(path, buffer.getvalue())
 
 
 def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:

@@ -237,10 +237,12 @@ def test_mixedne_ld_sets_delta_and_rejects_plain_agents() -> None:
     ):
         AdversarialTrainer(plain, None, method="mixedne-ld", n_iterations=1).learn()
     with pytest.raises(
-        ValueError, match=r"delta \(the adversary's influence\) must lie in \[0, 1\], got 1.5"
+        ValueError, match=r"delta \(the adversary's influence\) must be a number in \[0, 1\], got 1.5"
     ):
         MixedNELD(delta=1.5)
-    with pytest.raises(ValueError, match=r"must lie in \[0, 1\], got -0.1"):
+    with pytest.raises(ValueError, match=r"must be a number in \[0, 1\], got 'x'"):
+        MixedNELD(delta="x")
+    with pytest.raises(ValueError, match=r"must be a number in \[0, 1\], got -0.1"):
         UACERSAC(
             "MlpPolicy",
             ProtagonistView(task),

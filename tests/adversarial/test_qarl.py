@@ -8,6 +8,7 @@ import torch as th
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import QARL, CheckpointEveryIterations, IterationCallback
+from sb3_uacer.adversarial.methods import make_method
 from sb3_uacer.envs import AdversaryView, ProtagonistView, make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
 
@@ -134,6 +135,50 @@ def test_qarl_needs_temperature_views_and_an_observation_temperature_adversary()
     adversary = UACERSAC("MlpPolicy", AdversaryView(task), ent_coef="observation", **TINY)
     with pytest.raises(ValueError, match="no paper performance lower bound for task 'Pendulum'"):
         AdversarialTrainer(protagonist, adversary, method="qarl", n_iterations=1).learn()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (
+            {"performance_lower_bound": "x"},
+            r"performance_lower_bound must be None \(the paper's value for the task\) or a finite number, "
+            r"got 'x'",
+        ),
+        ({"performance_lower_bound": float("nan")}, r"performance_lower_bound must be None .*, got nan"),
+        (
+            {"teacher_kwargs": "x"},
+            r"teacher_kwargs must be None or a mapping of QARLTemperatureTeacher arguments, got 'x'",
+        ),
+        (
+            {"teacher_kwargs": {"bogus": 1}},
+            r"teacher_kwargs: unknown key 'bogus'; allowed: initial_concentration, max_kl, rate, "
+            r"target_concentration, update_every$",
+        ),
+        (
+            {"teacher_kwargs": {"performance_lower_bound": 1.0}},
+            r"teacher_kwargs: unknown key 'performance_lower",
+        ),
+        ({"teacher_kwargs": {"rate": -1}}, r"teacher_kwargs: rate=-1 must be a finite number > 0"),
+        ({"teacher_kwargs": {"update_every": 0}}, r"teacher_kwargs: update_every=0 must be an integer >= 1"),
+        ({"seed": "s"}, r"seed must be an integer >= 0, got 's'"),
+        ({"seed": -1}, r"seed must be an integer >= 0, got -1"),
+        ({"seed": 1.5}, r"seed must be an integer >= 0, got 1.5"),
+    ],
+)
+def test_bad_arguments_are_refused_when_the_method_is_made(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        make_method("qarl", **kwargs)
+
+
+def test_the_settings_check_asks_for_an_observation_temperature_adversary_and_a_bound() -> None:
+    adversary = {"ent_coef": "observation"}
+    QARL().check_settings("WalkerRun", {"protagonist": {}, "adversary": adversary})
+    QARL(performance_lower_bound=-1e9).check_settings("Pendulum", {"protagonist": {}, "adversary": adversary})
+    with pytest.raises(ValueError, match="no paper performance lower bound for task 'Pendulum'"):
+        QARL().check_settings("Pendulum", {"protagonist": {}, "adversary": adversary})
+    with pytest.raises(ValueError, match=r"adversary.ent_coef must be 'observation', got 'auto'$"):
+        QARL().check_settings("WalkerRun", {"protagonist": {}, "adversary": {}})
 
 
 def test_the_temperature_wrapper_keeps_the_tasks_render_rate() -> None:

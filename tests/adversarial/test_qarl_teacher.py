@@ -402,13 +402,16 @@ def test_for_task_uses_the_paper_bounds() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"initial_concentration": 0.0}, r"initial_concentration=0.0 must be finite and > 0"),
-        ({"target_concentration": float("nan")}, r"target_concentration=nan must be finite and > 0"),
-        ({"rate": -1000.0}, r"rate=-1000.0 must be finite and > 0"),
-        ({"max_kl": 0.0}, r"max_kl=0.0 must be finite and > 0"),
+        ({"initial_concentration": 0.0}, r"initial_concentration=0.0 must be a finite number > 0"),
+        ({"target_concentration": float("nan")}, r"target_concentration=nan must be a finite number > 0"),
+        ({"rate": -1000.0}, r"rate=-1000.0 must be a finite number > 0"),
+        ({"max_kl": 0.0}, r"max_kl=0.0 must be a finite number > 0"),
         ({"update_every": 0}, r"update_every=0 must be an integer >= 1"),
         ({"update_every": 2.5}, r"update_every=2.5 must be an integer >= 1"),
-        ({"performance_lower_bound": float("inf")}, r"performance_lower_bound=inf must be finite"),
+        ({"performance_lower_bound": float("inf")}, r"performance_lower_bound=inf must be a finite number"),
+        ({"performance_lower_bound": "x"}, r"performance_lower_bound='x' must be a finite number"),
+        ({"rate": "x"}, r"rate='x' must be a finite number > 0"),
+        ({"max_kl": None}, r"max_kl=None must be a finite number > 0"),
     ],
 )
 def test_bad_hyperparameters_are_named(kwargs: dict, message: str) -> None:
@@ -440,6 +443,6 @@ def test_bad_sample_size_and_bad_state_are_rejected() -> None:
     state = teacher.state_dict()
     with pytest.raises(ValueError, match=r"state has 1 alphas but 0 returns"):
         teacher.load_state_dict({**state, "alphas": [0.01]})
-    with pytest.raises(ValueError, match=r"concentration=-2.0 must be finite and > 0"):
+    with pytest.raises(ValueError, match=r"concentration=-2.0 must be a finite number > 0"):
         teacher.load_state_dict({**state, "concentration": -2.0})
     assert teacher.state_dict() == state

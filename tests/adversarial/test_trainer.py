@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -250,6 +252,10 @@ def test_a_new_run_refuses_the_checkpoint_folder_of_another_run(tmp_path: Path) 
     folder = tmp_path / "run"
     trainer(n_iterations=1, callbacks=[CheckpointEveryIterations(folder)]).learn()
     published = sorted(path.name for path in folder.iterdir())
+    mask = os.umask(0o022)
+    os.umask(mask)
+    checkpoint = folder / (folder / "LATEST").read_text()
+    assert stat.S_IMODE(checkpoint.stat().st_mode) == 0o777 & ~mask  # not tempfile's 0700: others may read
     fresh = trainer(n_iterations=1, callbacks=[CheckpointEveryIterations(folder)])
     message = r"run holds the checkpoint checkpoint-000001-\w+ of another run, which saving would replace"
     with pytest.raises(FileExistsError, match=message):

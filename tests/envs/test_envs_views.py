@@ -200,5 +200,7 @@ def test_a_view_of_something_that_is_not_a_task_names_it():
         TypeError, match=r"^task must be a task name or a factory of AdversarialEnvs .* got 5$"
     ):
         ProtagonistView(5)
-    with pytest.raises(TypeError, match=r"^TemperatureEnv wraps an adversary-enabled env .* got TimeLimit$"):
+    with pytest.raises(
+        TypeError, match=r"^TemperatureEnv wraps an adversary-enabled env .* got \w*TimeLimit$"
+    ):
         TemperatureEnv(gym.make("Pendulum-v1"))

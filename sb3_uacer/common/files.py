@@ -1,0 +1,78 @@
+"""Files a run's resume, the report or a sweep reads: whole or absent after a kill or a machine crash,
+readable by whoever may read the folder.
+
+On a cluster's shared filesystem (NFS, Lustre, BeeGFS) a rename can reach the disk before the renamed
+file's data does, so a crash of the node just after publishing could leave a pointer to nothing: each
+file is fsync'd before it is renamed into place, and the folder after. ``tempfile`` makes its files
+and folders for the owner only (0600, 0700), which the rename would keep; they get the modes a plain
+``open`` or ``mkdir`` would have given them.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+
+def _read_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
+def share_like_open(path: str | os.PathLike[str]) -> None:
+    """Give a file (0666) or folder (0777) made by ``tempfile`` the mode the umask gives new ones."""
+    os.chmod(path, (0o777 if os.path.isdir(path) else 0o666) & ~_UMASK)
+
+
+def sync(path: str | os.PathLike[str]) -> None:
+    """fsync a file, or a folder (so that the names created or renamed in it are on disk)."""
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+def sync_tree(folder: str | os.PathLike[str]) -> None:
+    """fsync every file and folder under ``folder``, and ``folder``."""
+    for parent, _, names in os.walk(folder, topdown=False):
+        for name in names:
+            sync(os.path.join(parent, name))
+        sync(parent)
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> None:
+    """Write ``data`` to ``path`` whole or not at all: a temporary file beside it, then a rename.
+
+    A temporary file that a kill left from an earlier write of ``path`` is removed.
+    """
+    path = Path(path)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):
+        stale.unlink(missing_ok=True)
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(descriptor, "wb") as file:
+            file.write(data.encode() if isinstance(data, str) else data)
+            file.flush()
+            os.fsync(file.fileno())
+        share_like_open(temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    sync(path.parent)
+
+
+def publish(temporary: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Rename a written file or folder into place once its data is on disk."""
+    if os.path.isdir(temporary):
+        sync_tree(temporary)
+    else:
+        sync(temporary)
+    os.replace(temporary, path)
+    sync(os.path.dirname(os.path.abspath(path)))
