@@ -23,11 +23,7 @@ Pendulum-v1:
   n_timesteps: 20000
   policy: MlpPolicy
   learning_rate: !!float 1e-3
-  aggregation: tdu
-  aggregation_kwargs:
-    beta0: 0.85
-    beta_min: 0.15
-    decay: 3.0
+  aggregation: tdu  # with UACERSAC's default aggregation_kwargs, the paper's (see below)
   policy_kwargs: "dict(n_critics=5, diversity=True, net_arch=[256, 256, 256])"
 
 # === Gymnasium MuJoCo (v5) ===
@@ -53,10 +49,9 @@ HalfCheetah-v5: &paper
   train_freq: 1  # [sb3]
   gradient_steps: 1  # [sb3]
   aggregation: tdu  # beta(n) = beta0 exp(-decay n / N) + beta_min [paper]
-  aggregation_kwargs:
-    beta0: 0.85  # [paper]
-    beta_min: 0.15  # [paper]; beta0 + beta_min = 1
-    decay: 3.0  # lambda [paper]
+  # aggregation_kwargs are UACERSAC's defaults, the paper's beta0 0.85, beta_min 0.15 (beta0 + beta_min
+  # = 1), decay (lambda) 3.0; not written out, so that -params aggregation:'mean' (or any other
+  # aggregation) does not get TDU's arguments.
   # K = 5 critics [paper], diverse initialisation and activations [paper], 3 x 256 ReLU hidden
   # layers for actor and critics [paper]; SB3's log-std bounds are the paper's [-20, 2].
   policy_kwargs: "dict(n_critics=5, diversity=True, net_arch=[256, 256, 256])"
@@ -80,8 +75,9 @@ InvertedPendulum-v5:
 # The 500-step horizon [paper] is Gymnasium's TimeLimit, set through env_kwargs so that it sits
 # inside the zoo's Monitor (an env_wrapper TimeLimit would sit outside it, and the Monitor would
 # never see an episode end). This zoo version passes a config's env_kwargs to the training envs
-# and to enjoy, but not to the evaluation env: add --eval-env-kwargs max_episode_steps:500 when
-# --eval-freq is on, or evaluation episodes run dm_control's own 1000 steps.
+# and to enjoy, but not to the evaluation env (nor -optimize's): `python -m sb3_uacer.zoo train`
+# passes them as --eval-env-kwargs unless --env-kwargs or --eval-env-kwargs is given, or evaluation
+# episodes would run dm_control's own 1000 steps.
 
 dm_control/cartpole-swingup_sparse-v0: &dm-control
   <<: *paper

@@ -7,14 +7,21 @@ Every option after the script name is the zoo's (``python -m sb3_uacer.zoo train
 
 ``train --algo uacer_sac`` reads the shipped ``zoo_configs/uacer_sac.yml`` unless ``-conf`` names a
 config; ``-conf zoo_configs/...`` names a shipped config from any folder (``sb3_uacer.config_files``).
+The options are the zoo's in any of its spellings (``--conf``, ``--conf-file=...``, ``--alg``).
+
+The zoo (rl_zoo3 2.x) builds its evaluation env without a config's ``env_kwargs`` unless they are
+also given on the command line, so the dm_control entries (``max_episode_steps: 500``) would evaluate
+over dm_control's 1000 steps: ``train`` passes the config entry's ``env_kwargs`` as
+``--eval-env-kwargs`` unless ``--env-kwargs`` or ``--eval-env-kwargs`` is given.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import sys
 from collections.abc import Callable, Sequence
+
+import yaml
 
 from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.common.optional import missing_extra
@@ -24,30 +31,47 @@ try:
     from rl_zoo3.enjoy import enjoy
     from rl_zoo3.train import train
 except ModuleNotFoundError as error:
-    raise missing_extra(error, "zoo", "sb3_uacer.zoo (the RL Baselines3 Zoo's scripts)") from error
+    raise missing_extra(error, "zoo", "the RL Baselines3 Zoo's scripts (sb3_uacer.zoo)") from error
 
 from sb3_uacer.zoo.registration import ALGO_NAME, register
 
 PROG = "python -m sb3_uacer.zoo"
-CONFIG_FLAGS = {"-conf", "--conf-file"}
 SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy}
 
 
 def _zoo_options(script: str, options: list[str]) -> list[str]:
-    """``options`` with each ``-conf`` file that is not here replaced by the shipped config of that name.
+    """``options`` with what the zoo needs to run ``uacer_sac`` as its own algorithms.
 
-    ``train --algo uacer_sac`` without ``-conf`` gets the shipped ``uacer_sac.yml``: the zoo's default,
-    ``hyperparams/<algo>.yml`` inside rl_zoo3, has no entry for an algorithm registered from outside.
+    ``train --algo uacer_sac`` without ``-conf`` gets the shipped ``uacer_sac.yml`` (the zoo's default,
+    ``hyperparams/<algo>.yml`` inside rl_zoo3, has no entry for an algorithm registered from outside):
+    put first, so that a ``-conf`` of the user's, in any spelling, comes later and wins, as the last
+    value of an option does in argparse. A ``-conf`` file that is not here is the shipped config of
+    that name. ``--eval-env-kwargs``: see the module docstring.
     """
+    parser = argparse.ArgumentParser(add_help=False)  # prefixes match as in the zoo's own parser
+    parser.add_argument("--algo")
+    parser.add_argument("--env")
+    parser.add_argument("-conf", "--conf-file", dest="conf_file")
+    parser.add_argument("--env-kwargs", nargs="+")
+    parser.add_argument("--eval-env-kwargs", nargs="+")
+    given, _ = parser.parse_known_args(options)
     options = list(options)
-    for index, option in enumerate(options[:-1]):
-        if option in CONFIG_FLAGS:
-            options[index + 1] = str(find_config(options[index + 1]))
-    values = dict(itertools.pairwise(options)) | dict(
-        option.split("=", 1) for option in options if "=" in option
-    )
-    if script == "train" and values.get("--algo") == ALGO_NAME and not CONFIG_FLAGS & values.keys():
-        options += ["-conf", str(find_config(f"{ALGO_NAME}.yml"))]
+    conf = find_config(given.conf_file) if given.conf_file is not None else None
+    if conf is not None and str(conf) != given.conf_file:  # the shipped config that it names
+        options += ["-conf", str(conf)]
+    if script != "train" or given.algo != ALGO_NAME:
+        return options
+    if conf is None:
+        conf = find_config(f"{ALGO_NAME}.yml")
+        options = ["-conf", str(conf), *options]
+    try:  # a config this cannot read (a tag of the zoo's unsafe loader) is the zoo's to read or refuse
+        document = yaml.safe_load(conf.read_text()) if conf.is_file() else None
+    except yaml.YAMLError:
+        document = None
+    entry = document.get(given.env or "CartPole-v1") if isinstance(document, dict) else None
+    env_kwargs = entry.get("env_kwargs") if isinstance(entry, dict) else None
+    if env_kwargs and given.env_kwargs is None and given.eval_env_kwargs is None:
+        options += ["--eval-env-kwargs", *(f"{key}:{value!r}" for key, value in env_kwargs.items())]
     return options
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import pickle
 import runpy
 import sys
@@ -112,8 +113,7 @@ def test_params_override_reaches_the_model(tmp_path: Path) -> None:
         tmp_path,
         *("-conf", CONFIG, "-n", "120", "--eval-freq", "-1", "-params", "learning_starts:100"),
         'policy_kwargs:"dict(n_critics=3, diversity=False, net_arch=[16])"',
-        "aggregation:'min'",
-        "aggregation_kwargs:{}",
+        "aggregation:'min'",  # the config's TDU has no aggregation_kwargs to clear
     )
     model = UACERSAC.load(tmp_path / "uacer_sac" / "Pendulum-v1_1" / "Pendulum-v1.zip")
     assert model.critic.n_critics == 3 and model.policy.net_arch == [16] and not model.policy.diversity
@@ -202,9 +202,31 @@ def test_unknown_script_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.parametrize("algo", [["--algo", "uacer_sac"], ["--algo=uacer_sac"]])
 def test_train_without_a_config_gets_the_shipped_one(algo: list[str]) -> None:
     options = [*algo, "--env", "Pendulum-v1"]
-    *given, flag, path = _zoo_options("train", options)
+    flag, path, *given = _zoo_options("train", options)  # first: a -conf of the user's would win
     assert given == options and flag == "-conf"
     assert Path(path).read_text() == Path(CONFIG).read_text()
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        ["--conf", "mine.yml", "--algo", "uacer_sac"],  # the zoo's prefixes of --conf-file
+        ["--conf-f=mine.yml", "--alg", "uacer_sac"],
+        ["-conf", "mine.yml", "--algo=uacer_sac"],
+    ],
+)
+def test_a_config_in_any_of_the_zoos_spellings_wins_over_the_shipped_one(options: list[str]) -> None:
+    zoo = argparse.ArgumentParser()  # what the zoo's parser makes of the options: the last value wins
+    zoo.add_argument("--algo")
+    zoo.add_argument("-conf", "--conf-file", dest="conf_file")
+    assert zoo.parse_args(_zoo_options("train", options)).conf_file == "mine.yml"
+
+
+def test_dm_control_runs_evaluate_over_the_configs_horizon() -> None:
+    options = ["--algo", "uacer_sac", "--env", "dm_control/walker-run-v0"]
+    assert _zoo_options("train", options)[-2:] == ["--eval-env-kwargs", "max_episode_steps:500"]
+    for given in (["--eval-env-kwargs", "max_episode_steps:100"], ["--env-kwargs", "max_episode_steps:100"]):
+        assert "max_episode_steps:500" not in _zoo_options("train", [*options, *given])
 
 
 @pytest.mark.parametrize(

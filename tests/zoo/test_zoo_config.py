@@ -44,7 +44,6 @@ PAPER_VALUES = {
     "tau": 0.005,
     "target_update_interval": 1,
     "aggregation": "tdu",
-    "aggregation_kwargs": PAPER_TDU,
     "policy_kwargs": PAPER_POLICY_KWARGS,
 }
 # The keys whose string values the zoo's ExperimentManager passes to eval().
@@ -69,7 +68,9 @@ def test_one_entry_per_task(entries: dict[str, dict]) -> None:
 def test_pendulum_keeps_the_zoo_sac_settings(entries: dict[str, dict]) -> None:
     pendulum = entries["Pendulum-v1"]
     assert pendulum["n_timesteps"] == 20000 and pendulum["learning_rate"] == 1e-3
-    assert pendulum["aggregation_kwargs"] == PAPER_TDU and pendulum["policy_kwargs"] == PAPER_POLICY_KWARGS
+    assert pendulum["aggregation"] == "tdu" and pendulum["policy_kwargs"] == PAPER_POLICY_KWARGS
+    for entry in entries.values():  # UACERSAC's defaults are the paper's; another aggregation takes none
+        assert "aggregation_kwargs" not in entry
 
 
 @pytest.mark.parametrize("env_id", PAPER_ENTRIES)
