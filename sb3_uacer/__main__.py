@@ -55,15 +55,25 @@ QUICKSTART_CONFIG = {
 """UACER on QARL on the cheap adversarial Pendulum: small networks, 20 iterations of 1 episode per agent."""
 
 
-def _count(text: str) -> int:
-    """An argparse type: an integer >= 1 (iterations, episodes, threads)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
+def _at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+_count = _at_least(1)
+"""Iterations, episodes, threads."""
+_seed = _at_least(0)
+"""numpy's seeds."""
 
 
 def _device(text: str) -> str:
@@ -72,17 +82,6 @@ def _device(text: str) -> str:
         return experiment.check_device(text)
     except experiment.ConfigError as error:
         raise argparse.ArgumentTypeError(str(error).removeprefix("device ")) from None
-
-
-def _seed(text: str) -> int:
-    """An argparse type: an integer >= 0 (numpy's seeds)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
 
 
 def _iterations_argument(parser: argparse.ArgumentParser, *aliases: str, **kwargs: Any) -> None:
