@@ -343,13 +343,11 @@ def report(
                     per_seed.append(training_stability(run.record.robustness))
             if per_seed:
                 stability[method][task] = mean_se(per_seed)
-            not_final = {id(run) for run in runs_here if run.record is not None} - {
-                id(run) for run, _ in finals[method]
-            }
+            final_ids = {id(run) for run, _ in finals[method]}  # a run without a record is not judged
             returns = [
                 run.worst_case_return
                 for run in runs_here
-                if run.worst_case_return is not None and id(run) not in not_final
+                if run.worst_case_return is not None and (run.record is None or id(run) in final_ids)
             ]
             if returns:
                 worst_case[method][task] = mean_se(returns)
