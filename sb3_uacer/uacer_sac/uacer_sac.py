@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import math
+import pathlib
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -408,6 +410,32 @@ class UACERSAC(SAC):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    @classmethod
+    def load(
+        cls: type[SelfUACERSAC],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfUACERSAC:
+        """SB3's ``load``; an ``aggregation`` given here comes with its own ``aggregation_kwargs``.
+
+        The saved aggregation is an object, so ``aggregation_kwargs`` alone cannot rebuild it (SB3 would
+        set them aside unused), and the saved kwargs belong to the saved aggregation, not a new one.
+        """
+        if "aggregation_kwargs" in kwargs and "aggregation" not in kwargs:
+            raise ValueError(
+                f"aggregation_kwargs {kwargs['aggregation_kwargs']} given to load() without aggregation: "
+                "the saved aggregation is an object, not a name, so give the name they are for too, "
+                "e.g. load(path, aggregation='tdu', aggregation_kwargs=...)"
+            )
+        if "aggregation" in kwargs:
+            kwargs.setdefault("aggregation_kwargs", None)
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_train_stats", "_ent_coef_loss_sum", "_progress_override"]

@@ -396,6 +396,18 @@ def test_load_resolves_an_aggregation_name_override(tmp_path: Path) -> None:
     assert loaded.aggregation == make_aggregation("tdu", beta0=0.9, beta_min=0.1)
 
 
+def test_load_gives_a_new_aggregation_its_own_kwargs(tmp_path: Path) -> None:
+    make_model(aggregation_kwargs=dict(beta0=0.9, beta_min=0.1)).save(tmp_path / "model")
+    loaded = UACERSAC.load(tmp_path / "model", aggregation="mean")  # not with TDU's saved beta0
+    assert loaded.aggregation == make_aggregation("mean") and loaded.aggregation_kwargs is None
+    with pytest.raises(
+        ValueError,
+        match=r"aggregation_kwargs \{'beta0': 0.5, 'beta_min': 0.5\} given to "
+        r"load\(\) without aggregation: .* e.g. load\(path, aggregation='tdu'",
+    ):
+        UACERSAC.load(tmp_path / "model", aggregation_kwargs=dict(beta0=0.5, beta_min=0.5))
+
+
 def test_actor_learning_starts_counts_env_steps_as_learning_starts() -> None:
     model = make_model(env=make_vec_env("Pendulum-v1", n_envs=4, seed=0), actor_learning_starts=200)
     actor_before = [p.detach().clone() for p in model.actor.parameters()]
