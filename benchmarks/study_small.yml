@@ -8,7 +8,8 @@
 # Results, wall-clock and what they show: benchmarks/results/study_small.md
 #
 # Methods: SAC, RARL, QARL (SAC agents: K = 2, min target, no diversity), QARL + UACER (K = 5 diverse
-# critics, TDU) and its ablations w/o ensemble (K = 2) and w/o TDU (min over K = 5); 3 seeds.
+# critics, TDU; K = 3 on Pendulum) and its ablations w/o ensemble (K = 2) and w/o TDU (min over the
+# same K as UACER's: 5, and 3 on Pendulum); 3 seeds.
 # Tasks: the cheap adversarial Pendulum at its configs' budget (20 iterations of 1 episode per agent),
 # and dm_control cartpole *swingup* (dense): at this budget (15 iterations x 2 episodes x 500 steps =
 # 15k protagonist steps) the sparse swing-up gives SAC no reward to learn from (see the results).

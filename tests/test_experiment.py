@@ -612,21 +612,31 @@ def test_a_qarl_run_evaluates_with_temperature_zero(tmp_path: Path) -> None:
 
 
 ABLATIONS = sorted(Path("zoo_configs/adversarial/ablations").glob("*.yml"))
-EXPECTED_ABLATION = {  # file stem: (K, aggregation, diversity) of the paper-size agents
+EXPECTED_ABLATION = {  # file stem: (K, aggregation, diversity); K None: qarl_uacer.yml's for the task
     "wo_ensemble": (2, "tdu", True),
-    "wo_tdu": (5, "min", True),
-    "wo_diversity": (5, "tdu", False),
-    "beta_zero": (5, "mean", True),
-    "beta_one": (5, "constant", True),
-    "beta_linear": (5, "linear", True),
-    "pessimism_dec": (5, "pessimism-dec", True),
-    "pessimism_inc": (5, "pessimism-inc", True),
-    "pessimism_min": (5, "pessimism-min", True),
+    "wo_tdu": (None, "min", True),
+    "wo_diversity": (None, "tdu", False),
+    "beta_zero": (None, "mean", True),
+    "beta_one": (None, "constant", True),
+    "beta_linear": (None, "linear", True),
+    "pessimism_dec": (None, "pessimism-dec", True),
+    "pessimism_inc": (None, "pessimism-inc", True),
+    "pessimism_min": (None, "pessimism-min", True),
 }  # the K analysis is qarl_uacer.yml with a variant per K: benchmarks/study_paper_k.yml
+ABLATED = {"aggregation", "aggregation_kwargs", "n_critics", "diversity"}  # what an ablation may change
 
 
 def test_the_ablation_files_are_the_papers() -> None:
     assert {path.stem for path in ABLATIONS} == set(EXPECTED_ABLATION)
+
+
+def _agent_settings(config: dict) -> dict:
+    """A config's agent settings with the policy's flattened into them (``n_critics``, ...)."""
+    agents = {}
+    for agent in ("protagonist", "adversary"):
+        settings = {key: value for key, value in config[agent].items() if key != "policy_kwargs"}
+        agents[agent] = {**settings, **config[agent].get("policy_kwargs", {})}
+    return agents
 
 
 @pytest.mark.parametrize("path", ABLATIONS, ids=lambda p: p.stem)
@@ -638,14 +648,23 @@ def test_every_ablation_builds_what_it_names(path: Path) -> None:
     k, aggregation, diversity = EXPECTED_ABLATION[path.stem]
     tasks = [key for key in yaml.safe_load(path.read_text()) if key in TASKS]
     assert len(tasks) == 6
+    small = ["protagonist.buffer_size:100", "adversary.buffer_size:100"]
     for task in tasks:
-        config = experiment.load_config(
-            path, task, ["protagonist.buffer_size:100", "adversary.buffer_size:100"]
-        )
+        config = experiment.load_config(path, task, small)
         assert config["method"] == "qarl" and config["label"] == f"qarl_uacer_{path.stem}"
+        uacer = experiment.load_config("zoo_configs/adversarial/qarl_uacer.yml", task, small)
+        ablated, base = _agent_settings(config), _agent_settings(uacer)
+        for agent in ablated:  # a single-variable ablation: the rest is UACER's, on every task
+            changed = {
+                key
+                for key in ablated[agent].keys() | base[agent].keys()
+                if ablated[agent].get(key) != base[agent].get(key)
+            }
+            assert changed <= ABLATED, (task, agent, changed - ABLATED)
         trainer = experiment.build_trainer(config, task, device="cpu")
         for model in (trainer.protagonist, trainer.adversary):
-            assert model.critic.n_critics == k and model.policy.diversity == diversity
+            expected_k = base["protagonist"]["n_critics"] if k is None else k
+            assert model.critic.n_critics == expected_k and model.policy.diversity == diversity
             assert model.aggregation == make_aggregation(
                 aggregation, **config["protagonist"].get("aggregation_kwargs", {})
             )

@@ -105,7 +105,7 @@ class QAggregation(ABC):
 
 @dataclass(frozen=True)
 class MeanStd(QAggregation):
-    """``mean + sign * beta(n) * std`` over the members, std with the unbiased 1 / (K - 1) estimator.
+    """``mean + sign * beta(n) * std`` over the members, std with the 1 / (K - 1) (Bessel) variance.
 
     ``sign = +1`` is the optimistic TDU family; ``sign = -1`` the pessimistic variants.
     """

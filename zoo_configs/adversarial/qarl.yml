@@ -15,7 +15,8 @@
 # The teacher's records come from both phases of an iteration (5 + 5 episodes, the protagonist's
 # discounted return from the task reward), as the reference qarl_experiment.py of
 # AryamanReddi99/quantal-adversarial-rl does: k can move after iterations 3, 6, 9, ...
-# Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+# Pendulum is the cheap task (tiny budget, for smoke runs and the tests), not the paper's protocol:
+# its agents have SB3's SAC defaults but lr 1e-3, updates from 200 transitions, 2 x 64, K = 2.
 # Robustness evaluation (evaluation:): every 5 iterations, one stochastic episode per grid point, with
 # this package's defaults (the physical perturbation protocol, the same episode seeds every sweep);
 # the paper studies (benchmarks/study_paper.yml) switch to the reference protocol and per-sweep seeds.

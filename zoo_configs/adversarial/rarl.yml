@@ -9,7 +9,8 @@
 # one gradient step per 3 env steps, acting with the policy from the first step.
 # Agents: SAC = UACERSAC with K = 2, the min target and no diversity, which is SB3's SAC
 # with the paper's separate learning rates and QARL's warm-up.
-# Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+# Pendulum is the cheap task (tiny budget, for smoke runs and the tests), not the paper's protocol:
+# its agents have SB3's SAC defaults but lr 1e-3, updates from 200 transitions, 2 x 64, K = 2.
 # Robustness evaluation (evaluation:): every 5 iterations, one stochastic episode per grid point, with
 # this package's defaults (the physical perturbation protocol, the same episode seeds every sweep);
 # the paper studies (benchmarks/study_paper.yml) switch to the reference protocol and per-sweep seeds.

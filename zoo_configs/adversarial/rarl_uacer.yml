@@ -8,7 +8,8 @@
 # 256, tau 5e-3, buffer 1e6, gamma 0.99, updates from 3000 transitions, actor updates from 5000,
 # one gradient step per 3 env steps, acting with the policy from the first step.
 # Agents: UACERSAC with K = 5, diversity and TDU (beta0 0.85, beta_min 0.15, lambda 3).
-# Pendulum is the cheap task (tiny budget, for smoke runs and the tests).
+# Pendulum is the cheap task (tiny budget, for smoke runs and the tests), not the paper's protocol:
+# its agents have SB3's SAC defaults but lr 1e-3, updates from 200 transitions, 2 x 64, K = 3.
 # Robustness evaluation (evaluation:): every 5 iterations, one stochastic episode per grid point, with
 # this package's defaults (the physical perturbation protocol, the same episode seeds every sweep);
 # the paper studies (benchmarks/study_paper.yml) switch to the reference protocol and per-sweep seeds.

@@ -3,6 +3,7 @@
 #   python -m sb3_uacer train --config zoo_configs/adversarial/ablations/beta_zero.yml --env HopperHop --seed 0
 #
 # Everything else as zoo_configs/adversarial/qarl_uacer.yml (the paper's hyperparameters).
+# On the cheap Pendulum, as there: 2 x 64 critics, K = 3.
 
 agent: &agent
   learning_rate: !!float 1e-4
@@ -23,7 +24,7 @@ agent: &agent
 pendulum_agent: &pendulum_agent
   learning_rate: !!float 1e-3
   learning_starts: 200
-  policy_kwargs: {net_arch: [64, 64], n_critics: 5, diversity: true}
+  policy_kwargs: {net_arch: [64, 64], n_critics: 3, diversity: true}
   aggregation: mean
 
 CartpoleSwingupSparse:

@@ -5,6 +5,7 @@
 #   python -m sb3_uacer train --config zoo_configs/adversarial/ablations/wo_ensemble.yml --env HopperHop --seed 0
 #
 # Everything else as zoo_configs/adversarial/qarl_uacer.yml (the paper's hyperparameters).
+# On the cheap Pendulum, as there: 2 x 64 critics, K = 2.
 
 agent: &agent
   learning_rate: !!float 1e-4
