@@ -250,7 +250,7 @@ def _worst_case_command(args: argparse.Namespace) -> int:
     make_adversary, attacker = None, None
     if args.adversary == "run":
         make_adversary = experiment.worst_case_adversary(config, seed, args.device)
-        attacker = (experiment.algo_path(config), config["adversary"])
+        attacker = (experiment.algo_path(config), experiment.worst_case_adversary_settings(config))
     result, _ = worst_case.worst_case_evaluation(
         protagonist,
         experiment.task_env(meta["task"], config),

@@ -3,15 +3,20 @@
 A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each entry::
 
     method: rarl                # a name of sb3_uacer.adversarial.METHODS
-    algo: uacer_sac             # uacer_sac or sac (SB3), for both agents
+    method_kwargs: {}           # optional: the method's arguments (QARL's performance_lower_bound, ...)
+    algo: uacer_sac             # optional: uacer_sac (default) or sac (SB3), for both agents
     label: rarl                 # optional: the run's name in its folder and in reports (default: the file's stem)
-    n_iterations: 200
-    episodes_per_agent: 5
+    family: rarl                # optional: the group of the K box plots (default: the label)
+    n_iterations: 200           # optional (default 200)
+    episodes_per_agent: 5       # optional (default 5)
+    adversary_first: true       # optional: which agent trains first in an iteration (default true)
+    env_kwargs: {}              # optional: the task's arguments (horizon, max_force, bodies, ...)
     protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs: a mapping, or the
                                 # zoo's string "dict(net_arch=[256], activation_fn=nn.ReLU)")
     adversary: {...}
     evaluation: {every_iterations: 5, n_eval_episodes: 1, deterministic: false}   # protocol: physical | reference
-                                # n_envs: episodes in lockstep (RobustnessEvalCallback)
+                                # n_envs: episodes in lockstep; episode_seeds: fixed | per_sweep
+                                # (RobustnessEvalCallback)
     checkpoint_every: 1         # optional: iterations between checkpoints (and after the last)
     log_formats: [csv]          # optional: SB3 logger formats (default csv, and tensorboard where installed)
 
@@ -523,6 +528,14 @@ def algo_path(config: dict[str, Any]) -> str:
     return f"{algo.__module__}:{algo.__qualname__}"
 
 
+def worst_case_adversary_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """The ``run`` attacker's settings (see ``worst_case_adversary``), as ``worst_case.json`` records them."""
+    settings = dict(config["adversary"])
+    if settings.get("ent_coef") == "observation":
+        settings["ent_coef"] = config["protagonist"].get("ent_coef", "auto")
+    return settings
+
+
 def worst_case_adversary(
     config: dict[str, Any], seed: int, device: str = "auto"
 ) -> Callable[[AdversaryView], Any]:
@@ -534,9 +547,7 @@ def worst_case_adversary(
     of QARL's training, not of the worst case, where the appended temperature is 0).
     """
     algo = ALGOS[config["algo"]]
-    settings = dict(config["adversary"])
-    if settings.get("ent_coef") == "observation":
-        settings["ent_coef"] = config["protagonist"].get("ent_coef", "auto")
+    settings = worst_case_adversary_settings(config)
 
     def make(env: AdversaryView) -> Any:
         policy, kwargs = agent_policy(algo, AdversarialMethod, "adversary", settings)

@@ -13,4 +13,6 @@ os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")
 
 import torch
 
+import sb3_uacer.envs  # noqa: F401  (picks MUJOCO_GL before a test module or conftest imports mujoco)
+
 torch.set_num_threads(1)

@@ -681,6 +681,8 @@ def test_the_worst_case_adversary_has_the_runs_adversary_settings_and_a_learned_
     assert adversary.policy.net_arch == [64, 64] and adversary.critic.n_critics == 2
     assert adversary.learning_rate == pytest.approx(1e-3) and adversary.log_ent_coef is not None
     assert not adversary.temperature_from_observation and adversary.seed == 20_003
+    recorded = experiment.worst_case_adversary_settings(config)  # what worst_case.json says it was
+    assert recorded == {**config["adversary"], "ent_coef": "auto"} and adversary.ent_coef == "auto"
 
 
 def test_per_sweep_episode_seeds_come_from_the_runs_seed(tmp_path: Path) -> None:
@@ -727,3 +729,9 @@ def test_a_final_model_is_written_whole_or_not_at_all(
         )
     folder = tmp_path / "Pendulum" / "sac" / "seed_0"
     assert not (folder / "protagonist.zip").exists()
+
+
+def test_the_config_documentation_names_every_key() -> None:
+    documented = experiment.__doc__
+    assert all(f"\n    {key}: " in documented for key in experiment.KEYS), set(experiment.KEYS)
+    assert all(f"{key}: " in documented or f"{key}=" in documented for key in experiment.EVALUATION_KEYS)

@@ -69,7 +69,7 @@ def test_pendulum_mp4_has_one_frame_per_step_and_reset(pendulum_run, tmp_path, c
     out = tmp_path / "pendulum.mp4"
     main(["video", str(pendulum_run), "--episodes", "2", "--max-steps", "4", "--out", str(out), *SIZE])
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 2 * (4 + 1)
-    assert f"wrote {out}: 10 frames at 30 fps" in capsys.readouterr().out
+    assert f"wrote {out}: 10 frames at 20 fps" in capsys.readouterr().out  # real time: a step is 0.05 s
 
 
 def test_pendulum_force_on_vs_off(pendulum_run, tmp_path):

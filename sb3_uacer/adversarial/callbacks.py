@@ -10,7 +10,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.replay_checkpoint import check_supported
 
 if TYPE_CHECKING:
@@ -105,7 +105,14 @@ class IterationCallback:
 
 
 class CheckpointEveryIterations(IterationCallback):
-    """Writes a resumable checkpoint every ``every`` iterations (and after the last one)."""
+    """Writes a resumable checkpoint every ``every`` iterations (and after the last one).
+
+    :param path: the run's checkpoint folder (``AdversarialTrainer.save``'s layout; ``load`` resumes it)
+    :param every: iterations between checkpoints (an integer >= 1)
+    :param save_replay_buffers: store both agents' replay buffers too (as append-only segments), so
+        that a resume is exact; ``False`` writes only the models, and a resumed run starts with
+        empty buffers
+    """
 
     def __init__(
         self, path: str | os.PathLike[str], every: int = 1, save_replay_buffers: bool = True
@@ -114,7 +121,7 @@ class CheckpointEveryIterations(IterationCallback):
             raise TypeError(f"path must be a folder's path (str or os.PathLike), got {path!r}")
         self.path = path
         self.every = check_count("every", every)
-        self.save_replay_buffers = save_replay_buffers
+        self.save_replay_buffers = check_bool("save_replay_buffers", save_replay_buffers)
 
     def on_trainer_start(self, trainer: AdversarialTrainer) -> None:
         trainer.check_checkpoint_folder(self.path)  # before an iteration is spent, not at the first save

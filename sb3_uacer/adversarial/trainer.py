@@ -257,6 +257,7 @@ class AdversarialTrainer:
 
     @property
     def models(self) -> dict[AgentName, OffPolicyAlgorithm]:
+        """The trained agents by name: ``protagonist``, and ``adversary`` where the method has one."""
         models: dict[AgentName, OffPolicyAlgorithm] = {"protagonist": self.protagonist}
         if self.adversary is not None:
             models["adversary"] = self.adversary

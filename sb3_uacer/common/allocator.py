@@ -2,7 +2,8 @@
 
 The tensors of a K-member ensemble are K times those of one critic (K = 5, 3 x 256, batch 256:
 1.3 MB each). glibc gives such blocks back to the OS when a step frees them and the next step
-page-faults them in again: 400-900 page faults per UACERSAC gradient step, none for SB3's SAC,
+page-faults them in again: 187-1,207 page faults per UACERSAC gradient step at K = 5 with
+diversity (419-936 without; AMD EPYC), none for SB3's SAC,
 whose per-critic tensors are 256 KB. Keeping up to 64 MiB of freed memory removes them (K = 5 with
 diversity about 5% faster per gradient step, ``benchmarks/throughput.md``). It is a process-wide
 setting, so the library never makes it on import: the command line (``python -m sb3_uacer``,

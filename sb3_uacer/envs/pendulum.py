@@ -32,7 +32,8 @@ class AdversarialPendulumEnv(AdversarialEnv):
     :param render_mode: ``"rgb_array"`` (needs pygame) or None.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    """Its control rate (a step is 0.05 s), so that videos play in real time (Pendulum-v1 says 30)."""
 
     def __init__(
         self,

@@ -275,6 +275,8 @@ def test_checkpoint_settings_are_checked_when_made() -> None:
         CheckpointEveryIterations("run", every=1.5)
     with pytest.raises(TypeError, match=r"path must be a folder's path \(str or os.PathLike\), got None"):
         CheckpointEveryIterations(None)
+    with pytest.raises(ValueError, match=r"save_replay_buffers must be True or False, got 'no'"):
+        CheckpointEveryIterations("run", save_replay_buffers="no")
 
 
 def _pendulum():

@@ -6,8 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-import sb3_uacer.envs  # noqa: F401  (registers the ids and picks MUJOCO_GL before dm_control loads)
-
 
 @pytest.fixture
 def model_snapshot() -> Callable[[mujoco.MjModel], dict[str, bytes]]:

@@ -192,6 +192,17 @@ def test_spaces_and_attributes_a_trainer_needs():
     assert env.action_space == gym.spaces.Tuple((env.protagonist_action_space, env.adversary_action_space))
 
 
+@pytest.mark.parametrize("name", TASKS)
+def test_render_fps_is_the_control_rate(name):
+    env = make_shared_env(name)
+    inner = env.unwrapped
+    if hasattr(inner, "_dm_env"):
+        step = inner._dm_env.control_timestep()
+    else:
+        step = (inner._pendulum if name == "Pendulum" else inner._task.unwrapped).dt
+    assert env.metadata["render_fps"] == pytest.approx(1.0 / step)  # videos play in real time
+
+
 @pytest.mark.parametrize(
     ("protagonist", "adversary", "message"),
     [
