@@ -28,7 +28,7 @@ def test_main_job_trains_evaluates_and_reports(tmp_path: Path, capsys) -> None:
         assert (tmp_path / "report" / name).stat().st_size > 0
     assert f"everything is in {tmp_path}" in capsys.readouterr().out
     assert main(["video", str(run), "--max-steps", "3", "--width", "64", "--height", "48"]) == 0
-    assert f"wrote {run / 'video.mp4'}: 4 frames at 30 fps" in capsys.readouterr().out  # README's video
+    assert f"wrote {run / 'video.mp4'}: 4 frames at 20 fps" in capsys.readouterr().out  # README's video
     done = subprocess.run(
         [*console_script(), "-n", "1", "--out", str(tmp_path)], capture_output=True, text=True
     )
