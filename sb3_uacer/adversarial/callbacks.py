@@ -7,7 +7,7 @@ import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.common.checks import check_bool, check_count
@@ -85,6 +85,23 @@ class PhaseCallback(BaseCallback):
         model._on_step()
         self.completed = True
         return False
+
+
+class StopRecorder(CallbackList):
+    """An agent's own callbacks in a phase, recording whether one of them asked to stop.
+
+    ``PhaseCallback`` stops on the step that ends the phase's last episode; a stop the agent's
+    callbacks ask for on that same step would otherwise pass for the phase's own end.
+    """
+
+    def __init__(self, callbacks: list[BaseCallback]) -> None:
+        super().__init__(callbacks)
+        self.stopped = False
+
+    def _on_step(self) -> bool:
+        keep_going = super()._on_step()
+        self.stopped = self.stopped or not keep_going
+        return keep_going
 
 
 class IterationCallback:

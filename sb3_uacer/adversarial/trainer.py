@@ -32,7 +32,7 @@ from stable_baselines3.common.utils import get_latest_run_id
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm.auto import tqdm
 
-from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback
+from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback, StopRecorder
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
 from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.files import publish, share_like_open, write_atomic
@@ -54,9 +54,25 @@ EnvSpec = str | Callable[[], AdversarialEnv]
 def _view_of(model: OffPolicyAlgorithm, role: type[OpponentView], agent: str) -> OpponentView:
     env = model.get_env()
     if not isinstance(env, DummyVecEnv) or env.num_envs != 1:
+        if env is None:
+            got = "a model without an env (load it with env=<the view>)"
+        elif isinstance(env, DummyVecEnv):
+            got = f"a DummyVecEnv of {env.num_envs} envs: the trainer runs one env per agent"
+        else:
+            got = f"a {type(env).__name__} (VecEnv wrappers such as VecNormalize are not supported)"
         raise ValueError(
-            f"the {agent} must learn on one environment (a DummyVecEnv of one {role.__name__}), got {env!r}"
+            f"the {agent} must learn on one environment (a DummyVecEnv of one {role.__name__}), got {got}"
         )
+    wrapper = env.envs[0]
+    while isinstance(wrapper, gym.Wrapper):
+        if isinstance(wrapper, gym.ObservationWrapper | gym.ActionWrapper):
+            raise ValueError(
+                f"the {agent}'s {role.__name__} is wrapped in {type(wrapper).__name__}, which changes its "
+                "observations or actions: as the other agent's frozen opponent the model acts on the "
+                "view's own observations, which it would never have trained on; leave observation and "
+                "action wrappers out (Monitor, TimeLimit and reward wrappers are fine)"
+            )
+        wrapper = wrapper.env
     view = env.envs[0].unwrapped
     article = "an" if role.__name__[0] in "AEIOU" else "a"
     if not isinstance(view, role):
@@ -67,7 +83,7 @@ def _view_of(model: OffPolicyAlgorithm, role: type[OpponentView], agent: str) ->
     return view
 
 
-TASK_SETTINGS = ("max_force", "horizon", "bodies")
+TASK_SETTINGS = ("task_name", "max_force", "horizon", "bodies")
 """What the two views' tasks must share and a checkpoint records (``bodies``: MuJoCo tasks only)."""
 
 
@@ -82,11 +98,17 @@ def _json_value(value: Any) -> Any:
 
 
 def _check_saved_task(folder: Path, saved: dict[str, Any], env: AdversarialEnv) -> None:
-    """Refuse to resume a checkpoint on a task set up otherwise than the one it was trained on."""
+    """Refuse to resume a checkpoint on another task, or one set up otherwise than it was trained on."""
+    trained_on = saved.get("task_name", env.task_name)  # checkpoints from before the name have none
+    if trained_on != env.task_name:
+        raise ValueError(
+            f"{folder} was trained on {trained_on}, the env given to load() is {env.task_name}: "
+            "load it with the run's task"
+        )
     for name, (now,) in _task_settings(env).items():
         if name in saved and saved[name] != now:
             raise ValueError(
-                f"{folder} was trained on {env.task_name} with {name} {saved[name]!r}, the env given to "
+                f"{folder} was trained on {trained_on} with {name} {saved[name]!r}, the env given to "
                 f"load() has {now!r}: load it with the run's settings"
             )
 
@@ -190,8 +212,10 @@ class AdversarialTrainer:
         layout) and its ``verbose >= 1`` the table on stdout, as SB3 would do for it
     :param log_formats: SB3 logger formats when ``log_folder`` is given; default csv, and tensorboard
         where it is installed (an optional dependency, as in SB3)
-    :param seed: seeds the env resets of every phase (with the iteration and the agent), which
-        makes runs, and resumed runs, reproducible on the CPU; ``None``: unseeded resets
+    :param seed: seeds the env resets of every phase (with the iteration and the agent); with models
+        built with their own ``seed=`` (their initial weights, and the global RNGs that their action
+        sampling draws from) it makes runs, and resumed runs, reproducible on the CPU (a model
+        without one is warned about); ``None``: unseeded resets
     :param progress_bar: one progress bar over the iterations
     :param verbose: 1 prints a line per iteration (and, without ``log_folder``, the models' tables)
     """
@@ -252,6 +276,15 @@ class AdversarialTrainer:
         self._agent_callbacks = {"protagonist": protagonist_callback, "adversary": adversary_callback}
         self._closed = False
         self._check_models()
+        if seed is not None:
+            unseeded = [agent for agent, model in self.models.items() if model.seed is None]
+            if unseeded:
+                warnings.warn(
+                    f"the {' and the '.join(unseeded)} {'was' if len(unseeded) == 1 else 'were'} built "
+                    "without seed=, so the trainer's seed alone does not make the run reproducible "
+                    "(initial weights, sampled actions): build each model with a seed of its own",
+                    stacklevel=2,
+                )
         self._wire_opponents()
         self._set_loggers(_log_suffix)
 
@@ -295,9 +328,11 @@ class AdversarialTrainer:
                 f"view expects, {adv_env.protagonist_action_space}"
             )
         if self.adversary.action_space != pro_env.adversary_action_space:
+            bodies = [getattr(env, "bodies", None) for env in (adv_env, pro_env)]
+            pushed = f" (it pushes {bodies[0]}, the protagonist's view {bodies[1]})" if all(bodies) else ""
             raise ValueError(
                 f"the adversary's action space {self.adversary.action_space} is not the one the protagonist's "
-                f"view expects, {pro_env.adversary_action_space}"
+                f"view expects, {pro_env.adversary_action_space}{pushed}"
             )
         for name, (mine, theirs) in _task_settings(pro_env, adv_env).items():
             if mine != theirs:
@@ -335,11 +370,12 @@ class AdversarialTrainer:
         entropy = [self.seed, iteration, 0 if agent == "protagonist" else 1]
         return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
-    def _run_phase(self, phase: Phase, iteration: int) -> PhaseCallback:
+    def _run_phase(self, phase: Phase, iteration: int) -> tuple[PhaseCallback, bool]:
         """Let ``phase.agent`` learn for ``phase.n_episodes`` episodes from a fresh (seeded) reset.
 
         The returned callback holds the learner's undiscounted episode returns and the protagonist's
-        discounted ones (from the task reward, discounted with the protagonist's gamma).
+        discounted ones (from the task reward, discounted with the protagonist's gamma); the flag
+        says whether the method's or the agent's own callbacks asked to stop.
         """
         model = self.models[phase.agent]
         progress = iteration / self.n_iterations
@@ -360,14 +396,15 @@ class AdversarialTrainer:
         elif user_callback is not None:
             callbacks.append(user_callback)
         horizon = getattr(self.protagonist_view.shared_env, "horizon", None) or 10**9
+        others = StopRecorder(callbacks)
         model.learn(
             total_timesteps=phase.n_episodes * horizon + 1,
-            callback=CallbackList([*callbacks, phase_callback]),
+            callback=CallbackList([others, phase_callback]),
             log_interval=None,  # type: ignore[arg-type]  # SB3 annotates int, but its collect_rollouts takes None: no log dumps
             reset_num_timesteps=False,
             tb_log_name=phase.agent,
         )
-        return phase_callback
+        return phase_callback, others.stopped
 
     def _record(
         self, model: OffPolicyAlgorithm, iteration: int, returns: list[float], seconds: float
@@ -384,6 +421,12 @@ class AdversarialTrainer:
         """Run the remaining iterations; returns ``(protagonist, adversary)``."""
         if self._closed:
             raise RuntimeError("this trainer is closed (its log files with it): load its checkpoint to go on")
+        if self.iteration >= self.n_iterations:
+            warnings.warn(
+                f"all {self.n_iterations} iterations are done, so learn() trains nothing: raise "
+                "trainer.n_iterations to go on (AdversarialTrainer.load(..., n_iterations=...) for a checkpoint)",
+                stacklevel=2,
+            )
         self.method.setup(self)
         for callback in self.callbacks:
             if hasattr(callback, "on_trainer_start"):
@@ -429,23 +472,31 @@ class AdversarialTrainer:
         """One iteration; ``False`` when a callback asked to stop."""
         start = time.perf_counter()
         record: dict[str, Any] = {"iteration": iteration}
-        for phase in self.method.phases(self, iteration):
+        phases = self.method.phases(self, iteration)
+        stopped = False
+        for index, phase in enumerate(phases):
             self.method.on_phase_start(self, phase, iteration)
             phase_start = time.perf_counter()
-            result = self._run_phase(phase, iteration)
-            returns, completed = result.episode_returns, result.completed
+            result, stopped = self._run_phase(phase, iteration)
+            returns = result.episode_returns
             seconds = time.perf_counter() - phase_start
             self.method.on_phase_end(self, phase, iteration, returns, result.discounted_returns)
             self._record(self.models[phase.agent], iteration, returns, seconds)
             record[f"{phase.agent}_return"] = float(np.mean(returns)) if returns else float("nan")
-            if not completed:
-                return False  # an SB3 callback of the agent stopped training
+            if not result.completed or (stopped and index < len(phases) - 1):
+                warnings.warn(
+                    f"an SB3 callback of the {phase.agent} stopped training in iteration {iteration}, "
+                    f"before its end: the trainer's iteration stays {self.iteration}, the last completed "
+                    "one (a checkpoint's), while the models in memory trained on",
+                    stacklevel=3,
+                )
+                return False
         self.iteration = iteration
         record["seconds"] = time.perf_counter() - start
         self.history.append(record)
         if self.verbose:
             print(", ".join(f"{key} {value:.4g}" for key, value in record.items()))
-        keep_going = True
+        keep_going = not stopped  # an agent's callback stopped at the iteration's very end
         for callback in self.callbacks:
             keep_going = callback.on_iteration_end(self, iteration) is not False and keep_going
         return keep_going
@@ -623,6 +674,15 @@ class AdversarialTrainer:
                 warnings.warn(
                     f"{folder}: the run's callbacks {', '.join(state['other_callbacks'])} cannot be rebuilt "
                     "(they have no resume_kwargs()): pass callbacks=[...] to load() to keep them",
+                    stacklevel=2,
+                )
+        else:
+            given = {_class_path(callback) for callback in kwargs["callbacks"] or ()}
+            dropped = [saved["class"] for saved in state.get("callbacks", []) if saved["class"] not in given]
+            if dropped:
+                warnings.warn(
+                    f"{folder}: the run had {', '.join(name.rpartition(':')[2] for name in dropped)}, which "
+                    "the callbacks given to load() replace: add it to them to keep checkpointing",
                     stacklevel=2,
                 )
         kwargs.setdefault("n_iterations", state["n_iterations"])

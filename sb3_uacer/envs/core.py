@@ -202,7 +202,10 @@ class AdversarialEnv(gym.Env[np.ndarray, tuple[np.ndarray, np.ndarray]]):
 
     def physics_parameter(self, name: str) -> PhysicsParameter:
         """The physical quantity called ``name`` (see the backend for the names it knows)."""
-        raise NotImplementedError
+        raise NotImplementedError(
+            f"{type(self).__name__} ({self.task_name}) defines no physical quantities to perturb: a "
+            "subclass implements physics_parameter(name) for robustness grids and perturb()"
+        )
 
     def _apply_adversary(self, force: list[float]) -> None:
         """Hold ``force`` (already clipped and scaled) on the task until the next call."""

@@ -124,5 +124,8 @@ ROBUSTNESS_GRIDS: dict[str, RobustnessGrid] = {
 def robustness_grid(task: str) -> RobustnessGrid:
     """The robustness grid of ``task`` (a task name such as ``"WalkerRun"``, or a shared env's ``task_name``)."""
     if task not in ROBUSTNESS_GRIDS:
-        raise ValueError(f"No robustness grid for task {task!r}; grids exist for {list(ROBUSTNESS_GRIDS)}")
+        raise ValueError(
+            f"No robustness grid for task {task!r}; grids exist for {list(ROBUSTNESS_GRIDS)}; for another "
+            "task pass grid=RobustnessGrid(rows, row_values, columns, column_values) of its parameters"
+        )
     return ROBUSTNESS_GRIDS[task]

@@ -6,13 +6,20 @@ import os
 import stat
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CheckpointCallback,
+    EvalCallback,
+    StopTrainingOnMaxEpisodes,
+)
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import AdversarialMethod, CheckpointEveryIterations, IterationCallback, Phase
@@ -341,8 +348,46 @@ def test_an_sb3_callback_can_stop_training() -> None:
             return self.n_calls < 10
 
     run = trainer(n_iterations=3, protagonist_callback=StopAfter())
-    run.learn()
+    with pytest.warns(UserWarning, match=r"the protagonist stopped training in iteration 1, before its end: "
+                      r"the trainer's iteration stays 0"):  # fmt: skip
+        run.learn()
     assert run.iteration == 0 and run.protagonist.num_timesteps == 10
+
+
+@pytest.mark.parametrize("agent", ["protagonist", "adversary"])
+def test_a_stop_on_a_phases_last_step_is_not_lost(agent: str, recwarn: pytest.WarningsRecorder) -> None:
+    stop = StopTrainingOnMaxEpisodes(2)  # asks to stop on the step that ends the agent's 2nd phase
+    run = trainer(n_iterations=5, **{f"{agent}_callback": stop})
+    run.learn()
+    if agent == "protagonist":  # the iteration's last phase: iteration 2 is complete, then it stops
+        assert run.iteration == 2 and not recwarn.list
+    else:
+        assert run.iteration == 1 and "stopped training in iteration 2" in str(
+            recwarn.pop(UserWarning).message
+        )
+    assert (
+        run.adversary.num_timesteps == 2 * HORIZON
+        and run.protagonist.num_timesteps == run.iteration * HORIZON
+    )
+
+
+def test_learn_after_the_last_iteration_says_so() -> None:
+    run = trainer(n_iterations=1)
+    run.learn()
+    with pytest.warns(UserWarning, match=r"all 1 iterations are done, so learn\(\) trains nothing: raise "
+                      r"trainer.n_iterations"):  # fmt: skip
+        run.learn()
+    run.n_iterations = 2
+    run.learn()
+    assert run.iteration == 2
+
+
+def test_a_seeded_trainer_with_unseeded_models_is_warned_about() -> None:
+    protagonist = UACERSAC("MlpPolicy", ProtagonistView("Pendulum", horizon=HORIZON), **TINY)
+    _, adversary = models()
+    with pytest.warns(UserWarning, match=r"^the protagonist was built without seed=, so the trainer's seed "
+                      r"alone does not make the run reproducible"):  # fmt: skip
+        AdversarialTrainer(protagonist, adversary, seed=0)
 
 
 def test_bad_input_is_reported_before_training() -> None:
@@ -379,9 +424,32 @@ def test_models_that_do_not_fit_one_shared_env_are_refused() -> None:
     _, adversary = models()
     two_envs = UACERSAC("MlpPolicy", make_vec_env(lambda: ProtagonistView("Pendulum"), n_envs=2), **TINY)
     with pytest.raises(
-        ValueError, match=r"the protagonist must learn on one environment \(a DummyVecEnv of one"
+        ValueError,
+        match=r"the protagonist must learn on one environment \(a DummyVecEnv of one "
+        r"ProtagonistView\), got a DummyVecEnv of 2 envs: the trainer runs one env per agent",
     ):
         AdversarialTrainer(two_envs, adversary)
+    normalized = VecNormalize(make_vec_env(lambda: ProtagonistView("Pendulum"), n_envs=1))
+    with pytest.raises(
+        ValueError, match=r"got a VecNormalize \(VecEnv wrappers such as VecNormalize are not"
+    ):
+        AdversarialTrainer(UACERSAC("MlpPolicy", normalized, **TINY), adversary)
+    view = ProtagonistView("Pendulum")
+    for wrapped_view in (
+        gym.wrappers.NormalizeObservation(view),
+        gym.wrappers.RescaleAction(view, -0.5, 0.5),
+    ):
+        wrapped = UACERSAC("MlpPolicy", wrapped_view, **TINY)
+        with pytest.raises(
+            ValueError,
+            match=rf"the protagonist's ProtagonistView is wrapped in {type(wrapped_view).__name__}, which "
+            "changes its observations or actions: as the other agent's frozen opponent",
+        ):
+            AdversarialTrainer(wrapped, adversary)
+    rewards = gym.wrappers.TransformReward(ProtagonistView("Pendulum", horizon=HORIZON), lambda r: r / 10)
+    AdversarialTrainer(
+        UACERSAC("MlpPolicy", rewards, **TINY), adversary
+    )  # what the opponent sees is the same
     with_temperature = ProtagonistView(lambda: TemperatureEnv(make_shared_env("Pendulum")))
     with pytest.raises(
         ValueError, match=r"observation spaces differ: protagonist Box\(.*\(4,\).*adversary Box"
@@ -392,7 +460,9 @@ def test_models_that_do_not_fit_one_shared_env_are_refused() -> None:
     )
     pendulum = UACERSAC("MlpPolicy", ProtagonistView("InvertedPendulum"), **TINY)
     with pytest.raises(
-        ValueError, match=r"the adversary's action space Box\(.*\(4,\).* is not the one the protagonist's"
+        ValueError,
+        match=r"the adversary's action space Box\(.*\(4,\).* is not the one the protagonist's view expects, "
+        r"Box\(.*\(2,\).*\) \(it pushes \('pole', 'cart'\), the protagonist's view \('pole',\)\)",
     ):
         AdversarialTrainer(pendulum, pushing_two_bodies)
 
@@ -521,7 +591,9 @@ def test_a_resumed_run_keeps_checkpointing_and_logging(tmp_path: Path) -> None:
     assert state["iteration"] == 3  # checkpointed after iterations 2 and 3
     rows = (tmp_path / "logs" / "protagonist" / "progress_resumed_1.csv").read_text().splitlines()
     assert [row.split(",")[rows[0].split(",").index("iteration/n")] for row in rows[1:]] == ["2", "3"]
-    again = AdversarialTrainer.load(tmp_path / "run", env=_pendulum, callbacks=[], log_folder=None)
+    with pytest.warns(UserWarning, match=r"the run had CheckpointEveryIterations, which the callbacks "
+                      r"given to load\(\) replace: add it to them to keep checkpointing"):  # fmt: skip
+        again = AdversarialTrainer.load(tmp_path / "run", env=_pendulum, callbacks=[], log_folder=None)
     assert again.callbacks == [] and again.log_folder is None  # given arguments win over the saved ones
 
 
@@ -556,6 +628,13 @@ def test_load_keeps_the_runs_task_and_settings(tmp_path: Path) -> None:
     ):
         AdversarialTrainer.load(
             folder, env=lambda: make_shared_env("Pendulum", horizon=HORIZON, max_force=5.0)
+        )
+    with pytest.raises(
+        ValueError,
+        match=r"was trained on Pendulum, the env given to load\(\) is Swinging: load it with the run's task",
+    ):
+        AdversarialTrainer.load(
+            folder, env=lambda: make_shared_env("Pendulum", horizon=HORIZON, task_name="Swinging")
         )
     with pytest.raises(
         ValueError, match=r"^episodes_per_agent is the run's own setting \(1 in .*\): a resumed run"

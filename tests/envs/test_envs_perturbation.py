@@ -280,9 +280,31 @@ def test_a_121_point_sweep_reuses_one_env_cheaply(model_snapshot):
 
 
 def test_unknown_grid_names_the_known_ones():
-    with pytest.raises(ValueError, match=r"No robustness grid for task 'Ant'; grids exist for \["):
+    with pytest.raises(
+        ValueError,
+        match=r"No robustness grid for task 'Ant'; grids exist for \[.*\]; for another task pass "
+        r"grid=RobustnessGrid\(rows, row_values, columns, column_values\)",
+    ):
         robustness_grid("Ant")
     assert set(ROBUSTNESS_GRIDS) == set(TASKS)  # every task is evaluated
+
+
+def test_a_task_without_physical_quantities_says_what_to_implement():
+    from gymnasium import spaces
+
+    from sb3_uacer.envs import AdversarialEnv
+
+    class PointMass(AdversarialEnv):  # a home-made task that defines only the dynamics' hooks
+        pass
+
+    box = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    env = PointMass("PointMass", box, box, adversary_dim=1, max_force=1.0, horizon=10)
+    with pytest.raises(
+        NotImplementedError,
+        match=r"^PointMass \(PointMass\) defines no physical quantities to perturb: a subclass implements "
+        r"physics_parameter\(name\)",
+    ):
+        env.physics_parameter("mass:point")
 
 
 def test_mj_set_const_never_touches_the_running_simulation():
