@@ -77,9 +77,22 @@ def view_id(task: str, role: str) -> str:
     return shared_env_id(task).removesuffix("-v0") + f"-{role}-v0"
 
 
-def make_shared_env(task: str, **overrides: Any) -> AdversarialEnv:
+TASK_IDENTITY = ("domain", "task", "gym_id")
+"""The arguments that pick a task's simulation: a task name keeps its own (its results carry the name)."""
+
+
+def make_shared_env(task: str, /, **overrides: Any) -> AdversarialEnv:
     """A new shared env for ``task`` (a name of :data:`TASKS` or its id) with keyword ``overrides``."""
-    env = gym.make(shared_env_id(task), **overrides)
+    env_id = shared_env_id(task)
+    renamed = sorted(overrides.keys() & set(TASK_IDENTITY))
+    if renamed:
+        raise ValueError(
+            f"{task}: {', '.join(renamed)} cannot be overridden, they pick the task's simulation (another "
+            f"one would carry {task}'s name and robustness grid): make another task's env in a factory, "
+            "e.g. lambda: DMControlAdversarialEnv(domain, task, bodies, max_force, task_name=...) or "
+            "GymMujocoAdversarialEnv(gym_id, bodies, max_force, task_name=...), and pass it to the views"
+        )
+    env = gym.make(env_id, **overrides)
     if not isinstance(env, AdversarialEnv):
         raise TypeError(
             f"{task}: Gymnasium wrapped the two-player env in one-action wrappers ({env}); "

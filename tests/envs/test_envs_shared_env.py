@@ -293,6 +293,18 @@ def test_bad_pendulum_settings_are_named(overrides, message):
         make_shared_env("Pendulum", **overrides)
 
 
+@pytest.mark.parametrize(
+    ("task", "overrides"), [("CartpoleSwingup", {"task": "balance"}), ("Hopper", {"gym_id": "Swimmer-v5"})]
+)
+def test_a_task_name_keeps_its_own_simulation(task, overrides):
+    with pytest.raises(
+        ValueError,
+        match=rf"^{task}: {next(iter(overrides))} cannot be overridden, they pick the task's simulation "
+        rf"\(another one would carry {task}'s name and robustness grid\): make another task's env in a factory",
+    ):
+        make_shared_env(task, **overrides)
+
+
 def test_numpy_forces_are_numbers():
     assert make_shared_env("Pendulum", max_force=np.float32(0.25)).max_force == 0.25
 
