@@ -10,7 +10,7 @@ A config file has one entry per task (a name of ``sb3_uacer.envs.TASKS``); each 
     n_iterations: 200           # optional (default 200)
     episodes_per_agent: 5       # optional (default 5)
     adversary_first: true       # optional: which agent trains first in an iteration (default true)
-    env_kwargs: {}              # optional: the task's arguments (horizon, max_force, bodies, ...)
+    env_kwargs: {}              # optional: the task's arguments (horizon, max_force, bodies, force_axes, ...)
     protagonist: {...}          # keyword arguments of the algorithm (policy_kwargs: a mapping, or the
                                 # zoo's string "dict(net_arch=[256], activation_fn=nn.ReLU)")
     adversary: {...}

@@ -224,3 +224,14 @@ def test_mujoco_arrow_only_with_force(opengl):
     renderer.close()
     assert np.array_equal(without, plain)
     assert not np.array_equal(pushed, plain)
+
+
+def test_mujoco_arrow_follows_the_force_axes(opengl):
+    """A force along y alone (towards the camera on cartpole) draws a different arrow than along x."""
+    env = make_shared_env("CartpoleSwingup", force_axes=("x", "y", "z"))
+    observation, _ = env.reset(seed=0)
+    renderer = rendering.MujocoFrames(env, 64, 48)
+    along_x = renderer.frame(observation, np.array([env.max_force, 0.0, 0.0]), "")
+    along_y = renderer.frame(observation, np.array([0.0, env.max_force, 0.0]), "")
+    renderer.close()
+    assert not np.array_equal(along_x, along_y)

@@ -83,8 +83,9 @@ def _view_of(model: OffPolicyAlgorithm, role: type[OpponentView], agent: str) ->
     return view
 
 
-TASK_SETTINGS = ("task_name", "max_force", "horizon", "bodies")
-"""What the two views' tasks must share and a checkpoint records (``bodies``: MuJoCo tasks only)."""
+TASK_SETTINGS = ("task_name", "max_force", "horizon", "bodies", "force_axes")
+"""What the two views' tasks must share and a checkpoint records (``bodies``, ``force_axes``: MuJoCo
+tasks only)."""
 
 
 def _task_settings(*envs: AdversarialEnv) -> dict[str, tuple[Any, ...]]:

@@ -31,7 +31,12 @@ except ModuleNotFoundError as error:
     ) from error
 
 from sb3_uacer.envs.core import Step
-from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages
+from sb3_uacer.envs.mujoco_base import (
+    PLANAR_FORCE,
+    MujocoAdversarialEnv,
+    check_force_axes,
+    without_absl_messages,
+)
 
 if TYPE_CHECKING:
     import mujoco
@@ -49,13 +54,15 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
 
     :param domain: dm_control domain, e.g. ``"walker"``.
     :param task: the domain's task, e.g. ``"run"``.
-    :param bodies: names of the bodies the adversary pushes (2 action components each, x and z).
+    :param bodies: names of the bodies the adversary pushes (one action component per force axis each).
     :param max_force: force (N) that an adversary action of +-1 applies per component.
     :param horizon: control steps per episode before truncation (the only time limit: dm_control's own
         1000-step limit does not apply).
     :param task_name: name reported in ``task_name`` and in error messages.
     :param render_mode: ``"rgb_array"`` or None.
     :param render_kwargs: passed to ``physics.render`` (``height``, ``width``, ``camera_id``).
+    :param force_axes: the world axes of each body's force (default x and z, the plane of the
+        paper's tasks; ``("x", "y")`` for a task that moves on the ground plane, or all three).
     """
 
     def __init__(
@@ -68,7 +75,9 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
         task_name: str | None = None,
         render_mode: str | None = None,
         render_kwargs: Mapping[str, Any] | None = None,
+        force_axes: Sequence[str] = PLANAR_FORCE,
     ) -> None:
+        force_axes = check_force_axes(task_name or f"{domain}-{task}", force_axes)
         with without_absl_messages("settotalmass"):
             self._dm_env = suite.load(domain, task)
         physics = self._dm_env.physics
@@ -86,13 +95,13 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
                 dtype=np.float32,
             ),
             observation_space=spaces.Box(-np.inf, np.inf, shape=(observation_size,), dtype=np.float32),
-            adversary_dim=2 * len(bodies),
+            adversary_dim=len(force_axes) * len(bodies),
             max_force=max_force,
             horizon=horizon,
             render_mode=render_mode,
         )
         self._physics = physics
-        self._bind_bodies(bodies)
+        self._bind_bodies(bodies, force_axes)
         self._render_kwargs = dict(render_kwargs or {})
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._dm_env.control_timestep())}
 

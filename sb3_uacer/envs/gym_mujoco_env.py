@@ -18,7 +18,12 @@ except ModuleNotFoundError as error:
     raise missing_extra(error, "mujoco", "The Gymnasium MuJoCo tasks (Hopper, Walker2d, ...)") from error
 
 from sb3_uacer.envs.core import Step
-from sb3_uacer.envs.mujoco_base import MujocoAdversarialEnv, without_absl_messages
+from sb3_uacer.envs.mujoco_base import (
+    PLANAR_FORCE,
+    MujocoAdversarialEnv,
+    check_force_axes,
+    without_absl_messages,
+)
 
 
 class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
@@ -28,11 +33,13 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
     ``horizon``. Observations are cast to float32 like the dm_control tasks'.
 
     :param gym_id: the Gymnasium id of the task.
-    :param bodies: names of the bodies the adversary pushes (2 action components each, x and z).
+    :param bodies: names of the bodies the adversary pushes (one action component per force axis each).
     :param max_force: force (N) that an adversary action of +-1 applies per component.
     :param horizon: control steps per episode before truncation.
     :param task_name: name reported in ``task_name`` and in error messages.
     :param render_mode: ``"rgb_array"`` or None.
+    :param force_axes: the world axes of each body's force (default x and z, the plane of RARL's
+        tasks; ``("x", "y")`` for a task that moves on the ground plane, or all three).
     :param task_kwargs: keyword arguments of the Gymnasium task itself (e.g. ``ctrl_cost_weight``).
     """
 
@@ -44,8 +51,10 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
         horizon: int = 1000,
         task_name: str | None = None,
         render_mode: str | None = None,
+        force_axes: Sequence[str] = PLANAR_FORCE,
         **task_kwargs: Any,
     ) -> None:
+        force_axes = check_force_axes(task_name or gym_id, force_axes)
         with without_absl_messages("settotalmass"):
             task = gym.make(
                 gym_id, render_mode=render_mode, disable_env_checker=True, **task_kwargs
@@ -63,12 +72,12 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
             task_name=task_name or gym_id,
             protagonist_action_space=task.action_space,
             observation_space=spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32),
-            adversary_dim=2 * len(bodies),
+            adversary_dim=len(force_axes) * len(bodies),
             max_force=max_force,
             horizon=horizon,
             render_mode=render_mode,
         )
-        self._bind_bodies(bodies)
+        self._bind_bodies(bodies, force_axes)
         self.metadata = {**self.metadata, "render_fps": task.metadata["render_fps"]}
 
     @property

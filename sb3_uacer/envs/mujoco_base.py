@@ -48,6 +48,23 @@ class _DropMessages(logging.Filter):
         return self.fragment not in record.getMessage()
 
 
+FORCE_AXES = {"x": 0, "y": 1, "z": 2}
+"""The world-frame axes a pushed body's force may have, by their column in ``xfrc_applied``."""
+PLANAR_FORCE = ("x", "z")
+"""The paper's tasks move in the x-z plane, and the adversary pushes in it (the QARL code's force)."""
+
+
+def check_force_axes(task_name: str, force_axes: Sequence[str]) -> tuple[str, ...]:
+    """``force_axes`` as a tuple of distinct names of ``FORCE_AXES``, else a ValueError naming it."""
+    axes = tuple(force_axes) if not isinstance(force_axes, str) else ()
+    if not axes or len(set(axes)) != len(axes) or not set(axes) <= FORCE_AXES.keys():
+        raise ValueError(
+            f"{task_name}: force_axes must be a non-empty sequence of distinct axes out of "
+            f"{list(FORCE_AXES)}, got {force_axes!r}"
+        )
+    return axes
+
+
 @contextmanager
 def without_absl_messages(fragment: str) -> Iterator[None]:
     """Hide one known, harmless MuJoCo warning that dm_control logs (cheetah's deprecated ``settotalmass``)."""
@@ -61,17 +78,18 @@ def without_absl_messages(fragment: str) -> Iterator[None]:
 
 
 class MujocoAdversarialEnv(AdversarialEnv):
-    """An :class:`AdversarialEnv` on a MuJoCo model: a world-frame x/z force at each pushed body's centre of mass.
+    """An :class:`AdversarialEnv` on a MuJoCo model: a world-frame force at each pushed body's centre of mass.
 
-    Adversary action ``a`` (after clipping and scaling) sets row ``i`` of ``xfrc_applied`` to
-    ``[a[2i], 0, a[2i + 1], 0, 0, 0]`` for the i-th body of ``bodies``, every other row to zero, and
+    With the default ``force_axes`` (x, z), adversary action ``a`` (after clipping and scaling) sets
+    row ``i`` of ``xfrc_applied`` to ``[a[2i], 0, a[2i + 1], 0, 0, 0]`` for the i-th body of
+    ``bodies`` (with other axes, one component per axis in their order), every other row to zero, and
     the force is held over all physics substeps of the control step. Physics parameters are named
     as in :data:`PARAMETER_HELP`; after an edit MuJoCo's derived constants are recomputed with
     ``mj_setConst``, so e.g. subtree masses (which velocity sensors and rewards use) follow a mass change,
     unless the edit is written under the reference protocol (``perturb(..., protocol="reference")``).
     """
 
-    def _bind_bodies(self, bodies: Sequence[str]) -> None:
+    def _bind_bodies(self, bodies: Sequence[str], force_axes: tuple[str, ...] = PLANAR_FORCE) -> None:
         """Remember where the force components go; subclasses call this once ``model`` is live."""
         self._const_scratch: mujoco.MjData | None = None
         if isinstance(bodies, str) or len(bodies) == 0:
@@ -79,9 +97,10 @@ class MujocoAdversarialEnv(AdversarialEnv):
                 f"{self.task_name}: bodies must be a non-empty sequence of body names, got {bodies!r}"
             )
         self.bodies = tuple(bodies)
+        self.force_axes = force_axes
         rows = [self._element_id("body", body) for body in self.bodies]
-        # Flat xfrc_applied indices of (x, z) per body, in adversary-action order.
-        self._force_index = [index for row in rows for index in (6 * row, 6 * row + 2)]
+        # Flat xfrc_applied indices of the force's axes per body, in adversary-action order.
+        self._force_index = [6 * row + FORCE_AXES[axis] for row in rows for axis in force_axes]
 
     # ``model`` and ``data`` are looked up in the task on every use, never cached: a copy of the env
     # (deepcopy, pickle; Gymnasium's MuJoCo tasks rebuild themselves then) must edit and push its

@@ -126,14 +126,17 @@ def _mujoco_renderer(model: Any, width: int, height: int) -> Any:
 class MujocoFrames:
     """Frames of a MuJoCo task from its first camera (the free camera if it has none), with force arrows.
 
-    Force component ``2i`` (x) and ``2i + 1`` (z) push body ``bodies[i]`` at its centre of mass, as
-    ``MujocoAdversarialEnv`` applies them; the arrow starts there and points along the force.
+    Each body's components (one per axis of ``force_axes``, x and z by default) push it at its centre
+    of mass, as ``MujocoAdversarialEnv`` applies them; the arrow starts there and points along the force.
     """
 
     def __init__(self, env: MujocoAdversarialEnv, width: int, height: int) -> None:
         self.env = env
         self.renderer = _mujoco_renderer(env.model, width, height)
+        from sb3_uacer.envs.mujoco_base import FORCE_AXES  # with MuJoCo only, as this class
+
         self._body_ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, body) for body in env.bodies]
+        self._columns = [FORCE_AXES[axis] for axis in env.force_axes]
         if env.model.ncam > 0:
             self._camera: Any = 0
         else:
@@ -146,11 +149,13 @@ class MujocoFrames:
     def _add_arrows(self, force: np.ndarray) -> None:
         scene, data = self.renderer.scene, self.env.data
         scale = self._length / self.env.max_force if self.env.max_force > 0 else 0.0
-        for body, (fx, fz) in zip(self._body_ids, force.reshape(-1, 2), strict=True):
-            if (fx == 0 and fz == 0) or scene.ngeom >= scene.maxgeom:
+        for body, components in zip(self._body_ids, force.reshape(len(self._body_ids), -1), strict=True):
+            if not components.any() or scene.ngeom >= scene.maxgeom:
                 continue
+            vector = np.zeros(3)
+            vector[self._columns] = components
             start = data.xipos[body].astype(np.float64)
-            end = start + scale * np.array([fx, 0.0, fz])
+            end = start + scale * vector
             geom = scene.geoms[scene.ngeom]
             mujoco.mjv_initGeom(
                 geom,

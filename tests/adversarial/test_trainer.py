@@ -610,6 +610,12 @@ def test_the_trainers_flags_seed_callbacks_and_formats_are_checked_when_made(tmp
 
 
 def test_views_of_one_task_set_up_differently_are_refused() -> None:
+    planar = UACERSAC("MlpPolicy", ProtagonistView("InvertedPendulum"), **TINY)
+    ground = UACERSAC("MlpPolicy", AdversaryView("InvertedPendulum", force_axes=("x", "y")), **TINY)
+    with pytest.raises(
+        ValueError, match=r"on InvertedPendulum set up differently: force_axes \['x', 'z'\] vs"
+    ):
+        AdversarialTrainer(planar, ground)  # the same action sizes, another force
     protagonist = UACERSAC("MlpPolicy", ProtagonistView("Pendulum", horizon=HORIZON), **TINY)
     for setting, value in (("max_force", 3.0), ("horizon", HORIZON + 1)):
         options = {"horizon": HORIZON, setting: value}

@@ -2,6 +2,7 @@
 
 import copy
 import pickle
+import re
 
 import gymnasium as gym
 import mujoco
@@ -73,6 +74,31 @@ def test_force_is_written_to_the_named_bodies_clipped_and_scaled(name, protagoni
     expected[model.body("foot").id] = [1.5, 0.0, -0.75, 0.0, 0.0, 0.0]
     expected[model.body("torso").id] = [3.0, 0.0, -3.0, 0.0, 0.0, 0.0]  # 7 and -1.8e308 clipped to +-1
     np.testing.assert_array_equal(data.xfrc_applied, expected)
+
+
+@pytest.mark.parametrize(("name", "protagonist_dim"), [("HopperHop", 4), ("Hopper", 3)])
+@pytest.mark.parametrize("axes", [("x", "y", "z"), ("y", "x")])
+def test_force_axes_choose_the_columns_of_each_bodys_force(name, protagonist_dim, axes):
+    env = make_shared_env(name, bodies=("foot", "torso"), max_force=2.0, force_axes=axes)
+    assert env.adversary_action_space.shape == (2 * len(axes),) and env.force_axes == axes
+    env.reset(seed=0)
+    action = np.arange(1, 2 * len(axes) + 1) / 10  # 0.1, 0.2, ...: one component per axis per body
+    env.step(np.zeros(protagonist_dim), action)
+    model, data = env.model, env.data
+    for body, components in zip(("foot", "torso"), action.reshape(2, -1), strict=True):
+        expected = np.zeros(6)
+        expected[["xyz".index(axis) for axis in axes]] = 2.0 * components
+        np.testing.assert_array_equal(data.xfrc_applied[model.body(body).id], expected)
+
+
+@pytest.mark.parametrize("axes", [(), ("x", "x"), ("w",), "xz"])
+def test_bad_force_axes_are_named(axes):
+    with pytest.raises(
+        ValueError,
+        match=rf"^Hopper: force_axes must be a non-empty sequence of distinct axes out of \['x', 'y', 'z'\], "
+        rf"got {re.escape(repr(axes))}$",
+    ):
+        make_shared_env("Hopper", force_axes=axes)
 
 
 def test_force_accelerates_the_system_as_newton_says():
