@@ -77,7 +77,8 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
         render_kwargs: Mapping[str, Any] | None = None,
         force_axes: Sequence[str] = PLANAR_FORCE,
     ) -> None:
-        force_axes = check_force_axes(task_name or f"{domain}-{task}", force_axes)
+        task_name = task_name or f"{domain}-{task}"
+        force_axes = check_force_axes(task_name, force_axes)
         with without_absl_messages("settotalmass"):
             self._dm_env = suite.load(domain, task)
         physics = self._dm_env.physics
@@ -88,7 +89,7 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
         self._n_sub_steps = control.compute_n_steps(self._dm_env.control_timestep(), physics.timestep())
         action_spec = self._dm_env.action_spec()
         super().__init__(
-            task_name=task_name or f"{domain}-{task}",
+            task_name=task_name,
             protagonist_action_space=spaces.Box(
                 action_spec.minimum.astype(np.float32),
                 action_spec.maximum.astype(np.float32),

@@ -54,7 +54,8 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
         force_axes: Sequence[str] = PLANAR_FORCE,
         **task_kwargs: Any,
     ) -> None:
-        force_axes = check_force_axes(task_name or gym_id, force_axes)
+        task_name = task_name or gym_id
+        force_axes = check_force_axes(task_name, force_axes)
         with without_absl_messages("settotalmass"):
             task = gym.make(
                 gym_id, render_mode=render_mode, disable_env_checker=True, **task_kwargs
@@ -69,7 +70,7 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
         self._task = task
         low, high = task.observation_space.low, task.observation_space.high
         super().__init__(
-            task_name=task_name or gym_id,
+            task_name=task_name,
             protagonist_action_space=task.action_space,
             observation_space=spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32),
             adversary_dim=len(force_axes) * len(bodies),
