@@ -35,7 +35,7 @@ from sb3_uacer.envs.mujoco_base import (
     PLANAR_FORCE,
     MujocoAdversarialEnv,
     check_force_axes,
-    without_absl_messages,
+    without_mujoco_warning,
 )
 
 if TYPE_CHECKING:
@@ -79,7 +79,7 @@ class DMControlAdversarialEnv(MujocoAdversarialEnv):
     ) -> None:
         task_name = task_name or f"{domain}-{task}"
         force_axes = check_force_axes(task_name, force_axes)
-        with without_absl_messages("settotalmass"):
+        with without_mujoco_warning("settotalmass"):
             self._dm_env = suite.load(domain, task)
         physics = self._dm_env.physics
         observation_spec = self._dm_env.observation_spec().values()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Sequence
 from typing import Any
 
@@ -22,7 +23,7 @@ from sb3_uacer.envs.mujoco_base import (
     PLANAR_FORCE,
     MujocoAdversarialEnv,
     check_force_axes,
-    without_absl_messages,
+    without_mujoco_warning,
 )
 
 
@@ -56,7 +57,7 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
     ) -> None:
         task_name = task_name or gym_id
         force_axes = check_force_axes(task_name, force_axes)
-        with without_absl_messages("settotalmass"):
+        with without_mujoco_warning("settotalmass"):
             task = gym.make(
                 gym_id, render_mode=render_mode, disable_env_checker=True, **task_kwargs
             ).unwrapped
@@ -90,6 +91,16 @@ class GymMujocoAdversarialEnv(MujocoAdversarialEnv):
     def data(self) -> mujoco.MjData:
         """The live MuJoCo simulation state."""
         return self._task.data
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The task pickles as its constructor's arguments (Gymnasium's EzPickle) and compiles its
+        # model again when loaded: that happens in __setstate__, where its warning is dropped too.
+        return {**self.__dict__, "_task": pickle.dumps(self._task)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        with without_mujoco_warning("settotalmass"):
+            task = pickle.loads(state["_task"])
+        self.__dict__.update({**state, "_task": task})
 
     def _reset_task(self, seed: int | None, options: dict[str, Any] | None) -> tuple[np.ndarray, dict]:
         observation, info = self._task.reset(seed=seed, options=options)

@@ -6,8 +6,8 @@ pair, so the force and the perturbations are written the same way for both.
 
 from __future__ import annotations
 
-import logging
 import math
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -39,15 +39,6 @@ PARAMETER_HELP = (
 )
 
 
-class _DropMessages(logging.Filter):
-    def __init__(self, fragment: str) -> None:
-        super().__init__()
-        self.fragment = fragment
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return self.fragment not in record.getMessage()
-
-
 FORCE_AXES = {"x": 0, "y": 1, "z": 2}
 """The world-frame axes a pushed body's force may have, by their column in ``xfrc_applied``."""
 PLANAR_FORCE = ("x", "z")
@@ -66,15 +57,30 @@ def check_force_axes(task_name: str, force_axes: Sequence[str]) -> tuple[str, ..
 
 
 @contextmanager
-def without_absl_messages(fragment: str) -> Iterator[None]:
-    """Hide one known, harmless MuJoCo warning that dm_control logs (cheetah's deprecated ``settotalmass``)."""
-    logger = logging.getLogger("absl")
-    message_filter = _DropMessages(fragment)
-    logger.addFilter(message_filter)
+def without_mujoco_warning(fragment: str) -> Iterator[None]:
+    """Drop one known, harmless MuJoCo warning (cheetah's deprecated ``settotalmass``) while building a model.
+
+    Without a handler MuJoCo prints its warnings and appends them to ``MUJOCO_LOG.TXT`` in the working
+    folder, once per model built: thousands of appends to one shared file in a study. Other warnings go
+    to the handler that was set (dm_control's logs them), else to Python's ``warnings``.
+    """
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(message: str) -> None:
+        if fragment in message:
+            return
+        if previous is not None:
+            previous(message)
+        else:
+            warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
     try:
         yield
     finally:
-        logger.removeFilter(message_filter)
+        # A handler installed meanwhile (dm_control's, on its first import) is kept.
+        if mujoco.get_mju_user_warning() == handler:
+            mujoco.set_mju_user_warning(previous)
 
 
 class MujocoAdversarialEnv(AdversarialEnv):

@@ -3,6 +3,9 @@
 import copy
 import pickle
 import re
+import subprocess
+import sys
+import warnings
 
 import gymnasium as gym
 import mujoco
@@ -13,6 +16,7 @@ from dm_control import suite
 from gymnasium.envs.mujoco.inverted_pendulum_v5 import InvertedPendulumEnv
 
 from sb3_uacer.envs import TASKS, AdversarialEnv, make_shared_env
+from sb3_uacer.envs.mujoco_base import without_mujoco_warning
 
 DM_CONTROL = [name for name, (entry, _) in TASKS.items() if entry.endswith("DMControlAdversarialEnv")]
 GYM_MUJOCO = [name for name, (entry, _) in TASKS.items() if entry.endswith("GymMujocoAdversarialEnv")]
@@ -384,7 +388,7 @@ def test_pendulum_disturbance_enters_the_dynamics_but_not_the_cost():
     assert reward == pytest.approx(-(th**2 + 0.1 * thdot**2 + 0.001 * 1.5**2), rel=1e-5)
 
 
-@pytest.mark.parametrize("name", ["WalkerRun", "Hopper"])
+@pytest.mark.parametrize("name", ["WalkerRun", "Hopper", "HalfCheetah"])
 @pytest.mark.parametrize("duplicate", ["deepcopy", "pickle"])
 def test_a_copied_env_pushes_its_own_bodies(name, duplicate, random_actions):
     """A deep copy or an unpickled env applies the force to its own simulation, as the original does.
@@ -406,3 +410,46 @@ def test_a_copied_env_pushes_its_own_bodies(name, duplicate, random_actions):
         assert np.abs(copied.data.xfrc_applied).sum() > 0
         unpushed_observation, *_ = unpushed.step(action, np.zeros_like(push))
     assert not np.array_equal(unpushed_observation, expected)
+
+
+def test_the_cheetahs_write_no_mujoco_log(tmp_path):
+    """Building and copying the cheetahs leaves no MUJOCO_LOG.TXT in the working folder and prints nothing.
+
+    Their models use MuJoCo's deprecated ``settotalmass``: without a handler MuJoCo appends the warning
+    to that file on every build, with dm_control's handler absl prints it. A fresh process, since
+    importing dm_control installs its handler for the whole process.
+    """
+    code = (
+        "import copy, pickle\n"
+        "from sb3_uacer.envs import make_shared_env\n"
+        "env = make_shared_env('HalfCheetah')\n"
+        "copy.deepcopy(env), pickle.loads(pickle.dumps(env))\n"
+        "make_shared_env('CheetahRun')\n"
+        "copy.deepcopy(env)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "settotalmass" not in result.stdout + result.stderr
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_other_mujoco_warnings_still_reach_a_handler():
+    """Only the one message is dropped: others go to the handler that was set, else to Python's warnings."""
+    previous = mujoco.get_mju_user_warning()
+    received: list[str] = []
+    try:
+        mujoco.set_mju_user_warning(received.append)
+        with without_mujoco_warning("settotalmass"):
+            handler = mujoco.get_mju_user_warning()
+            handler("compiler attribute 'settotalmass' is deprecated")
+            handler("Nan, Inf or huge value in QACC")
+        assert received == ["Nan, Inf or huge value in QACC"]
+        assert mujoco.get_mju_user_warning() == received.append
+        mujoco.set_mju_user_warning(None)
+        with without_mujoco_warning("settotalmass"), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mujoco.get_mju_user_warning()("Nan, Inf or huge value in QACC")
+        assert [str(warning.message) for warning in caught] == ["MuJoCo: Nan, Inf or huge value in QACC"]
+        assert mujoco.get_mju_user_warning() is None
+    finally:
+        mujoco.set_mju_user_warning(previous)
