@@ -351,12 +351,14 @@ def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict
         )
     if entry["algo"] not in ALGOS:
         raise ConfigError(f"{where}: unknown algo {entry['algo']!r}; allowed: {', '.join(sorted(ALGOS))}")
-    label = entry.setdefault("label", path.stem)  # sac.yml -> sac, qarl_uacer.yml -> qarl_uacer
-    if not label or label.startswith(".") or "/" in label or "\\" in label:
-        raise ConfigError(
-            f"{where}: label must be a folder name (not empty, no '/' or '\\', not starting with '.'), "
-            f"got {label!r}"
-        )
+    entry.setdefault("label", path.stem)  # sac.yml -> sac, qarl_uacer.yml -> qarl_uacer
+    for key, use in (("label", "a folder name"), ("family", "usable in a file name")):
+        name = entry.get(key, entry["label"])
+        if not name or name.startswith(".") or "/" in name or "\\" in name:
+            raise ConfigError(
+                f"{where}: {key} must be {use} (not empty, no '/' or '\\', not starting "
+                f"with '.'), got {name!r}"
+            )
     entry["source"] = where
     method = config_method(entry)
     for agent in AGENTS if method.needs_adversary else ("protagonist",):

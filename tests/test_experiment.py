@@ -248,6 +248,22 @@ def test_a_label_that_is_not_a_folder_name_is_refused(tmp_path: Path, label: str
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_family_that_cannot_name_a_file_is_refused(tmp_path: Path) -> None:
+    """The report names the K-analysis figure after the family (``k_analysis_<task>_<family>.png``)."""
+    with pytest.raises(
+        experiment.ConfigError,
+        match=r"sac.yml \[Pendulum\]: family must be usable in a file name \(not empty, no '/' or '\\', not "
+        r"starting with '.'\), got 'UACER/K'$",
+    ):
+        experiment.train(
+            "zoo_configs/adversarial/sac.yml",
+            "Pendulum",
+            log_folder=tmp_path / "logs",
+            params=["family:'UACER/K'"],
+        )
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_seed_that_cannot_name_a_folder_is_refused() -> None:
     config = experiment.load_config("zoo_configs/adversarial/sac.yml", "Pendulum")
     with pytest.raises(

@@ -11,7 +11,8 @@ The run folder convention (what the training CLI writes, and :func:`report` read
                               {"mean_return": float, "std_return": float, "n_episodes": int,
                                "protocol": {...}}  (``WorstCaseProtocol``; absent in older files)
             config.json       optional: {"method": str, "task": str, "seed": int, "n_critics": int | null,
-                              "family": str}; every key is optional
+                              "family": str, "config": {"n_iterations": int, ...}}; every key is
+                              optional
 
 Folder names identify a run (a config.json that disagrees is noted). ``n_critics`` is the ensemble
 size K (null for SAC's twin critics); runs of one ``family`` (default: the method label) with at least
@@ -69,6 +70,7 @@ class Run:
     n_critics: int | None
     family: str
     worst_case_protocol: dict[str, Any] | None = None
+    n_iterations: int | None = None
 
 
 @dataclass
@@ -110,7 +112,7 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
     if worst_case is not None:
         worst_case_protocol = worst_case.get("protocol")
         value = worst_case.get("mean_return")
-        if isinstance(value, int | float) and math.isfinite(value):
+        if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
             worst_case_return = float(value)
         else:
             notes.append(f"{path / WORST_CASE_FILE}: no finite mean_return; ignored")
@@ -124,6 +126,8 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
     if n_critics is not None and not is_integer(n_critics):
         notes.append(f"{path / CONFIG_FILE}: n_critics {n_critics!r} is not an integer; ignored")
         n_critics = None
+    settings = config.get("config")
+    n_iterations = settings.get("n_iterations") if isinstance(settings, dict) else None
     if record is None and worst_case_return is None:
         notes.append(f"{path}: no {RECORD_FILE} and no {WORST_CASE_FILE}; skipped")
         return None
@@ -137,6 +141,7 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
         n_critics,
         str(config.get("family", method)),
         worst_case_protocol if worst_case_return is not None else None,
+        n_iterations if is_integer(n_iterations) else None,
     )
 
 
@@ -151,8 +156,9 @@ def load_runs(runs_dir: str | os.PathLike[str]) -> tuple[list[Run], list[str]]:
         for method_dir in sorted(path for path in task_dir.iterdir() if path.is_dir()):
             for seed_dir in sorted(path for path in method_dir.iterdir() if path.is_dir()):
                 prefix, _, number = seed_dir.name.partition("_")
-                if prefix != "seed" or not number.isdigit():
-                    notes.append(f"{seed_dir}: not a seed_<n> folder; ignored")
+                if prefix != "seed" or not number.isdigit() or number != str(int(number)):
+                    # seed_01 beside seed_1 would count one seed twice
+                    notes.append(f"{seed_dir}: not a seed_<n> folder (n without leading zeros); ignored")
                     continue
                 run = _read_run(task_dir.name, method_dir.name, int(number), seed_dir, notes)
                 if run is not None:
@@ -272,6 +278,12 @@ def final_runs(
             )
         else:
             final.append((run, record))
+    budgets = {run.n_iterations for run, record in final if run.n_iterations is not None}
+    if final and (final[0][1].iterations >= 0).all() and budgets and latest < max(budgets):
+        notes.append(
+            f"{task}/{method}: the final evaluation is at iteration {latest}, the runs' config asks for "
+            f"{max(budgets)} (stopped early, or still running)"
+        )
     return final
 
 
@@ -301,6 +313,13 @@ def report(
     """
     check_choice("spread", spread, SPREADS)  # before anything is written
     runs, notes = load_runs(runs_dir)
+    found = sorted({run.method for run in runs})
+    unknown = [method for method in methods or () if method not in found]
+    if unknown:
+        raise ValueError(
+            f"methods {', '.join(map(repr, unknown))}: no runs in {runs_dir} (its methods: "
+            f"{', '.join(found) or 'none'})"
+        )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     result = Report(notes=notes)
@@ -323,6 +342,13 @@ def report(
     for task, task_runs in sorted(by_task.items(), key=lambda item: _task_order(item[0])):
         method_runs = {method: task_runs[method] for method in order if method in task_runs}
         finals = {method: final_runs(task, method, runs, notes) for method, runs in method_runs.items()}
+        ends = {method: _last_point(pairs[0][1]) for method, pairs in finals.items() if pairs}
+        if len(set(ends.values())) > 1:
+            notes.append(
+                f"{task}: the methods' final evaluations lie at different points "
+                f"({', '.join(f'{method} {end}' for method, end in ends.items())}): their final "
+                "robustness and worst case compare protagonists trained for different lengths"
+            )
         if plotting is not None:
             _task_figures(plotting, task, method_runs, finals, out_dir, result)
         for method, runs_here in method_runs.items():
@@ -361,7 +387,8 @@ def report(
             "stability",
             stability,
             False,
-            "Training stability (mean % decrease over the evaluations that fell; lower is better)",
+            "Training stability (per seed, the mean % decrease over the evaluations that fell, 0 if "
+            "none; lower is better)",
         ),
         ("robustness", final, True, "Final robustness (mean return over the grid; higher is better)"),
         ("worst_case", worst_case, True, "Return against the worst-case adversary (higher is better)"),

@@ -348,6 +348,13 @@ def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
             str(data["columns"]),
             tuple(float(value) for value in data["column_values"]),
         )
+        robustness, returns = data["robustness"], data["returns"]
+        if (
+            returns.ndim != 4
+            or returns.shape[:1] != robustness.shape
+            or not np.allclose(robustness, returns.mean(axis=(1, 2, 3)), rtol=1e-9, atol=1e-9, equal_nan=True)
+        ):
+            raise ValueError(f"{path}: its robustness numbers are not the means of its returns")
         return RobustnessRecord(
             grid,
             int(data["n_eval_episodes"]),
@@ -355,8 +362,8 @@ def load_robustness_record(path: str | os.PathLike[str]) -> RobustnessRecord:
             int(data["seed"]),
             iterations=data["iterations"],
             timesteps=data["timesteps"],
-            robustness=data["robustness"],
-            returns=data["returns"],
+            robustness=robustness,
+            returns=returns,
             sweep_seconds=data["sweep_seconds"],
             protocol=str(data["protocol"]) if "protocol" in data else "physical",
             n_envs=int(data["n_envs"]) if "n_envs" in data else 1,

@@ -280,3 +280,74 @@ def test_final_numbers_come_from_the_same_seeds_and_tasks_keep_the_papers_order(
         assert (tmp_path / "out" / f"{table}.md").read_text().splitlines()[
             0
         ] == "| Method | WalkerRun | HopperHop |"
+
+
+def test_seed_folders_with_leading_zeros_are_not_counted_twice(tmp_path):
+    """``seed_01`` beside ``seed_1`` would be seed 1 twice (n = 3 instead of 2, a wrong mean)."""
+    root = tmp_path / "runs"
+    _run(root, "Pendulum", "SAC", 0, [4.0])
+    _run(root, "Pendulum", "SAC", 1, [6.0])
+    _run(root, "Pendulum", "SAC", 1, [100.0])
+    (root / "Pendulum" / "SAC" / "seed_1").rename(root / "Pendulum" / "SAC" / "seed_01")
+    _run(root, "Pendulum", "SAC", 1, [6.0])
+    result = report(root, tmp_path / "out")
+    assert (tmp_path / "out" / "robustness.md").read_text().splitlines()[2] == "| SAC | **5.000 ± 1.000** |"
+    assert (
+        f"{root / 'Pendulum' / 'SAC' / 'seed_01'}: not a seed_<n> folder (n without leading zeros); ignored"
+        in (result.notes)
+    )
+
+
+def test_a_boolean_worst_case_return_is_not_a_number(tmp_path):
+    root = tmp_path / "runs"
+    _run(root, "Pendulum", "SAC", 0, [4.0], True)
+    result = report(root, tmp_path / "out")
+    assert f"{root / 'Pendulum' / 'SAC' / 'seed_0' / 'worst_case.json'}: no finite mean_return; ignored" in (
+        result.notes
+    )
+    assert not (tmp_path / "out" / "worst_case.md").exists()
+
+
+def test_a_record_whose_robustness_is_not_its_returns_mean_is_refused(tmp_path):
+    """The table reads ``robustness``, the heat map ``returns``: a record where they disagree is not read."""
+    path = tmp_path / "runs" / "Pendulum" / "SAC" / "seed_0" / "robustness.npz"
+    _run(tmp_path / "runs", "Pendulum", "SAC", 0, [4.0, 5.0])
+    with np.load(path) as stored:
+        arrays = dict(stored)
+    arrays["robustness"] = arrays["robustness"] + np.array([0.0, 100.0])
+    np.savez(path, **arrays)
+    with pytest.raises(
+        ValueError, match=r"robustness.npz: its robustness numbers are not the means of its returns$"
+    ):
+        load_robustness_record(path)
+    result = report(tmp_path / "runs", tmp_path / "out")
+    assert any(
+        "robustness.npz: unreadable (" in note and "not the means of its returns" in note
+        for note in result.notes
+    )
+
+
+def test_final_numbers_of_different_lengths_are_noted(tmp_path):
+    """All of SAC's seeds stopped at iteration 10 of 15: its final number is beside QARL's iteration 15."""
+    root = tmp_path / "runs"
+    for seed in (0, 1):
+        _run(root, "Pendulum", "SAC", seed, [4.0, 5.0], config={"n_iterations": 15})
+        _run(root, "Pendulum", "QARL", seed, [4.0, 5.0, 6.0], config={"n_iterations": 15})
+    notes = report(root, tmp_path / "out").notes
+    assert (
+        "Pendulum: the methods' final evaluations lie at different points (QARL 15, SAC 10): their final "
+        "robustness and worst case compare protagonists trained for different lengths"
+    ) in notes
+    assert (
+        "Pendulum/SAC: the final evaluation is at iteration 10, the runs' config asks for 15 (stopped early, "
+        "or still running)"
+    ) in notes
+    assert not any(note.startswith("Pendulum/QARL: the final evaluation") for note in notes)
+
+
+def test_methods_without_runs_are_refused_before_anything_is_written(runs_dir, tmp_path):
+    with pytest.raises(
+        ValueError, match=r"^methods 'UACR': no runs in .*runs \(its methods: QARL, UACER, UACER-K2\)$"
+    ):
+        report(runs_dir, tmp_path / "out", methods=["UACER", "UACR"])
+    assert not (tmp_path / "out").exists()
