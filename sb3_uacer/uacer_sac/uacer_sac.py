@@ -42,9 +42,10 @@ class UACERSAC(SAC):
 
     Everything SB3's SAC does is kept (this class only replaces its gradient step); the
     parameters below are those that differ or are new. Other parameters: see SB3's ``SAC``.
-    One difference in logging: the ``train/`` losses, Q statistics and ``ent_coef`` are averaged
-    on the device since the previous log dump and recorded by ``dump_logs`` (SB3 records them at
-    the end of each ``train()``), which costs one host transfer per dump instead of one per step.
+    One difference in logging: the ``train/`` losses, Q statistics and ``ent_coef`` are the means
+    over the gradient steps since the last ``dump_logs`` (SB3's are the last ``train()`` call's),
+    summed on the device and recorded after each ``train()``: one host transfer per call, none per
+    gradient step, and every dump and callback sees them as it sees SAC's.
 
     :param learning_rate: learning rate of the actor (a schedule of the progress remaining, as in SB3)
     :param qf_learning_rate: learning rate of the critics; ``None``: ``learning_rate``
@@ -343,6 +344,7 @@ class UACERSAC(SAC):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/beta", self.beta)
         self.logger.record("train/progress", progress)
+        self._record_train_stats()
 
     def _current_ent_coef(self) -> th.Tensor:
         if self.log_ent_coef is None:
@@ -369,28 +371,30 @@ class UACERSAC(SAC):
         return super()._sample_action(learning_starts if self.uniform_warmup else 0, action_noise, n_envs)
 
     def _record_train_stats(self) -> None:
-        """Record the means of the training statistics since the last record.
+        """Record the means of the training statistics since the last ``dump_logs``.
 
-        The statistics stay on the device between records: one host transfer per log dump,
-        none per gradient step.
+        The sums stay on the device between records: one host transfer per record, none per
+        gradient step.
         """
-        if self._n_ent_coef_steps:  # as SB3's SAC: only when the coefficient is learned (and was)
-            self.logger.record(
-                "train/ent_coef_loss", (self._ent_coef_loss_sum / self._n_ent_coef_steps).item()
-            )
-            self._ent_coef_loss_sum.zero_()
-            self._n_ent_coef_steps = 0
-        if self._n_stat_steps == 0:
+        if not (self._n_stat_steps or self._n_ent_coef_steps):
             return
-        means = (self._train_stats / self._n_stat_steps).tolist()
-        for name, value in zip(_STATS, means, strict=True):
-            self.logger.record(f"train/{name}", value)
+        *sums, ent_coef_loss_sum = th.cat([self._train_stats, self._ent_coef_loss_sum.view(1)]).tolist()
+        if self._n_ent_coef_steps:  # as SB3's SAC: only when the coefficient is learned (and was)
+            self.logger.record("train/ent_coef_loss", ent_coef_loss_sum / self._n_ent_coef_steps)
+        if self._n_stat_steps:
+            for name, total in zip(_STATS, sums, strict=True):
+                self.logger.record(f"train/{name}", total / self._n_stat_steps)
+
+    def _reset_train_stats(self) -> None:
         self._train_stats.zero_()
         self._n_stat_steps = 0
+        self._ent_coef_loss_sum.zero_()
+        self._n_ent_coef_steps = 0
 
     def dump_logs(self) -> None:
-        self._record_train_stats()
+        self._record_train_stats()  # again: another dump (e.g. EvalCallback's) may have taken them
         super().dump_logs()
+        self._reset_train_stats()
 
     def learn(
         self: SelfUACERSAC,
@@ -403,6 +407,7 @@ class UACERSAC(SAC):
     ) -> SelfUACERSAC:
         if reset_num_timesteps:  # a fresh run follows its own budget, not a driver's last progress
             self._progress_override = None
+            self._reset_train_stats()  # and its means begin with its own gradient steps
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

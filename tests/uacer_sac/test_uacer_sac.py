@@ -1,5 +1,6 @@
 """UACERSAC behaves like SB3's SAC and its gradient step uses the ensemble aggregate."""
 
+import csv
 import math
 from pathlib import Path
 
@@ -508,3 +509,51 @@ def test_training_mode_walks_the_modules_only_when_it_changes(
     policy.actor.latent_pi.train(True)  # a module put in training mode by hand is put back, as SB3 does
     model.predict(obs)
     assert not any(module.training for module in trained)
+
+
+class _DumpEvery(BaseCallback):
+    """Dumps the logger every ``every`` steps (as EvalCallback does) and keeps what each dump held."""
+
+    def __init__(self, every: int) -> None:
+        super().__init__()
+        self.every = every
+        self.seen: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            self.seen.append(dict(self.model.logger.name_to_value))
+            self.model.logger.dump(self.num_timesteps)
+        return True
+
+
+def test_every_dump_and_callback_sees_the_training_statistics(tmp_path: Path) -> None:
+    """Not only dump_logs: EvalCallback's dump, a callback's own, with log_interval=None (as SB3's SAC)."""
+    model = make_model(learning_starts=60)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    callback = _DumpEvery(50)
+    model.learn(200, callback=callback, log_interval=None)
+    with (tmp_path / "progress.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 3  # the dump at step 50, before learning starts at 60, had nothing to write
+    assert all(row["train/critic_loss"] and row["train/ent_coef"] for row in rows)
+    assert [("train/actor_loss" in seen) for seen in callback.seen] == [False, True, True, True]
+
+
+def test_the_statistics_are_means_since_the_last_dump_logs(tmp_path: Path) -> None:
+    """Recorded after each train(): the mean of every gradient step since dump_logs, not the last call's."""
+    model = make_model(ent_coef="auto", learning_rate=1e-2)
+    model.set_logger(configure(None, []))
+    model.learn(40)  # fills the buffer past learning_starts
+    model.dump_logs()
+    coefficients = []
+    for _ in range(5):
+        coefficients.append(math.exp(model.log_ent_coef.item()))  # the step's coefficient, before its update
+        model.train(gradient_steps=1, batch_size=32)
+    assert model.logger.name_to_value["train/ent_coef"] == pytest.approx(np.mean(coefficients), rel=1e-6)
+    model.dump_logs()
+    coefficient = math.exp(model.log_ent_coef.item())
+    model.train(gradient_steps=1, batch_size=32)
+    assert model.logger.name_to_value["train/ent_coef"] == pytest.approx(coefficient, rel=1e-6)
+    assert model._n_stat_steps == 1
+    model.learn(1)  # a fresh learn() (its step count reset: no training yet) drops the pending means
+    assert model._n_stat_steps == 0
