@@ -37,7 +37,8 @@ import json
 import re
 import shlex
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any, cast
 
@@ -48,7 +49,7 @@ from stable_baselines3 import SAC
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
 from sb3_uacer.common.checks import is_integer, is_number
-from sb3_uacer.common.files import publish, write_atomic
+from sb3_uacer.common.files import exclusive_lock, publish, write_atomic
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
 from sb3_uacer.config_files import find_config
@@ -118,6 +119,30 @@ DEFAULTS: dict[str, Any] = {
 
 class ConfigError(ValueError):
     """A config that cannot run, reported with the file, the key and what is allowed."""
+
+
+class RunInUse(ConfigError):
+    """Another process trains this run folder (a second sweep or ``train`` on the same folder)."""
+
+
+def run_lock_file(folder: Path) -> Path:
+    """The lock of a run folder: beside it, so that a run restarted from scratch keeps it."""
+    return folder.parent / f".{folder.name}.lock"
+
+
+@contextmanager
+def run_lock(folder: Path) -> Iterator[None]:
+    """Hold the run in ``folder`` for this process (nested holds pass), else raise :class:`RunInUse`."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with ExitStack() as stack:
+        try:
+            stack.enter_context(exclusive_lock(run_lock_file(folder)))
+        except BlockingIOError:
+            raise RunInUse(
+                f"{folder} is being trained by another process (it holds {run_lock_file(folder)}): "
+                "one sweep or train per run folder at a time"
+            ) from None
+        yield
 
 
 def _check_types(where: str, entry: dict[str, Any], allowed: dict[str, type | tuple[type, ...]]) -> None:
@@ -627,46 +652,53 @@ def train(
     options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
     if "log_formats" in config:  # else the trainer's default (a resume: the run's own)
         options["log_formats"] = config["log_formats"]
-    if resume:
-        if not (checkpoint / "LATEST").is_file():
-            kept = (folder / "robustness.npz").is_file() or (folder / "protagonist.zip").is_file()
-            raise ConfigError(
-                f"--resume: no checkpoint in {checkpoint}"
-                + (f"; {folder} holds results of a run that cannot continue without it" if kept else "")
+    with ExitStack() as held:  # the run's lock, once nothing is refused: a second train or sweep waits
+        if resume:
+            if not (checkpoint / "LATEST").is_file():
+                kept = (folder / "robustness.npz").is_file() or (folder / "protagonist.zip").is_file()
+                raise ConfigError(
+                    f"--resume: no checkpoint in {checkpoint}"
+                    + (f"; {folder} holds results of a run that cannot continue without it" if kept else "")
+                )
+            saved = folder / "config.json"
+            changes = (
+                changed_settings(json.loads(saved.read_text())["config"], config) if saved.is_file() else []
             )
-        saved = folder / "config.json"
-        changes = changed_settings(json.loads(saved.read_text())["config"], config) if saved.is_file() else []
-        if changes:
-            raise ConfigError(
-                f"--resume: {config['source']} differs from the run's own config ({saved}): "
-                f"{'; '.join(changes)}. Resume with the run's settings (--params key:value sets one; "
-                f"only {', '.join(RESUMABLE_CHANGES)} may change), or start another --seed"
+            if changes:
+                raise ConfigError(
+                    f"--resume: {config['source']} differs from the run's own config ({saved}): "
+                    f"{'; '.join(changes)}. Resume with the run's settings (--params key:value sets one; "
+                    f"only {', '.join(RESUMABLE_CHANGES)} may change), or start another --seed"
+                )
+            held.enter_context(run_lock(folder))
+            trainer = AdversarialTrainer.load(
+                checkpoint, env=task_env(task, config), device=device, **options
             )
-        trainer = AdversarialTrainer.load(checkpoint, env=task_env(task, config), device=device, **options)
-        trainer.n_iterations = config["n_iterations"]
-    else:
-        if checkpoint.exists() or (folder / "robustness.npz").exists():
-            raise ConfigError(
-                f"{folder} already holds a run: pass --resume to continue it, or another --seed"
-            )
-        trainer = build_trainer(config, task, seed, device, **options)
-        folder.mkdir(parents=True, exist_ok=True)
-    n_critics = getattr(getattr(trainer.protagonist, "critic", None), "n_critics", None)
-    meta = {
-        "method": config["label"],
-        "family": config.get("family", config["label"]),
-        "task": task,
-        "seed": seed,
-        "n_critics": n_critics,
-        "config": config,
-    }
-    write_atomic(folder / "config.json", json.dumps(meta, indent=2, default=str))  # a resume reads it
-    with (folder / "command.txt").open("a") as handle:
-        handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
-    with trainer:
-        trainer.learn()
-    for agent, model in trainer.models.items():  # whole or not at all: a finished run is one with both
-        partial = folder / f".{agent}.partial.zip"
-        model.save(partial)
-        publish(partial, folder / f"{agent}.zip")
+            trainer.n_iterations = config["n_iterations"]
+        else:
+            if checkpoint.exists() or (folder / "robustness.npz").exists():
+                raise ConfigError(
+                    f"{folder} already holds a run: pass --resume to continue it, or another --seed"
+                )
+            trainer = build_trainer(config, task, seed, device, **options)
+            held.enter_context(run_lock(folder))
+            folder.mkdir(parents=True, exist_ok=True)
+        n_critics = getattr(getattr(trainer.protagonist, "critic", None), "n_critics", None)
+        meta = {
+            "method": config["label"],
+            "family": config.get("family", config["label"]),
+            "task": task,
+            "seed": seed,
+            "n_critics": n_critics,
+            "config": config,
+        }
+        write_atomic(folder / "config.json", json.dumps(meta, indent=2, default=str))  # a resume reads it
+        with (folder / "command.txt").open("a") as handle:
+            handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
+        with trainer:
+            trainer.learn()
+        for agent, model in trainer.models.items():  # whole or not at all: a finished run is one with both
+            partial = folder / f".{agent}.partial.zip"
+            model.save(partial)
+            publish(partial, folder / f"{agent}.zip")
     return trainer, folder

@@ -62,6 +62,7 @@ finished runs; the exit status is 1 when a run failed.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import multiprocessing
 import os
@@ -401,10 +402,19 @@ def train_run(run: Run, threads: int) -> str | None:
     The process's torch threads and glibc's malloc (``keep_freed_memory``) are set first.
 
     The plan is made again here, at run time, so a retried or late-scheduled run does what its folder
-    now needs.
+    now needs, and under the run's lock (:func:`experiment.run_lock`): a run that another process
+    trains (a second sweep on the folder, a run left behind by a killed one) fails, untouched.
     """
     th.set_num_threads(threads)
     keep_freed_memory()
+    try:
+        with experiment.run_lock(run.folder):
+            return _train_planned(run, threads)
+    except experiment.RunInUse as error:
+        return _one_line(error)
+
+
+def _train_planned(run: Run, threads: int) -> str | None:
     action, iteration = plan(run)
     if action == "skip":
         return None
@@ -443,9 +453,26 @@ def train_run(run: Run, threads: int) -> str | None:
     return None
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _stop_with_the_sweep() -> bool:
+    """Have Linux send this run's process SIGTERM when the sweep's process dies; False if it already has.
+
+    A sweep killed by SIGKILL (the out-of-memory killer, a lost job) cannot terminate its runs: they
+    would train on, unseen, beside the next sweep's attempt at the same runs.
+    """
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    parent = multiprocessing.parent_process()
+    return parent is None or os.getppid() == parent.pid
+
+
 def _pool_worker(run: Run, threads: int, results: Connection) -> None:
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, _stop_run)
+    if not _stop_with_the_sweep():  # the sweep died while this process started
+        return
     try:
         results.send(train_run(run, threads))
     except RunStopped as stop:

@@ -4,6 +4,7 @@ study errors."""
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -457,3 +458,38 @@ def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: 
         run.folder / "checkpoint", env=experiment.task_env("Pendulum", config), callbacks=[], log_folder=None
     )
     assert 1 <= resumed.iteration < 500
+
+
+def test_a_live_run_is_locked_and_its_process_stops_when_the_sweep_is_killed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A second sweep (or train) on a run that another sweep trains fails and leaves it alone; a sweep
+    killed by SIGKILL (no chance to terminate its runs) takes its run's process with it."""
+    output = tmp_path / "runs"
+    study = write_study(
+        tmp_path, output=str(output), configs=[str(CONFIGS / "sac.yml")], seeds=[0], n_iterations=500
+    )
+    run = sweep.load_study(study).runs[0]
+    latest = run.folder / "checkpoint" / "LATEST"
+    command = [sys.executable, "-m", "sb3_uacer", "sweep", "--config", str(study), "--workers", "1"]
+    with subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as process:
+        deadline = time.monotonic() + 300
+        while not latest.is_file() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert latest.is_file(), "no checkpoint within 300 s"
+        children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
+        (pid,) = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        monkeypatch.setattr(sweep, "keep_freed_memory", lambda: None)  # this test process's malloc stays
+        error = sweep.train_run(run, threads=1)
+        message = f"{run.folder} is being trained by another process (it holds {experiment.run_lock_file(run.folder)})"
+        assert error is not None and error.startswith(f"RunInUse: {message}: one sweep or train")
+        with pytest.raises(experiment.RunInUse, match=re.escape(message)):
+            experiment.train(CONFIGS / "sac.yml", "Pendulum", 0, 500, output, params=TINY, resume=True)
+        process.kill()
+        process.wait()
+    deadline = time.monotonic() + 120
+    while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not Path(f"/proc/{pid}").exists(), "the run's process outlived its sweep"
+    assert (run.folder / sweep.LOG_FILE).read_text().splitlines()[-1].endswith(" stopped by SIGTERM")
+    assert sweep.plan(run)[0] == "resume"  # and the next sweep can take it

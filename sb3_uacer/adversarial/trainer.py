@@ -146,6 +146,22 @@ def _class_path(obj: object) -> str:
     return f"{type(obj).__module__}:{type(obj).__qualname__}"
 
 
+def _path_mover(saved_in: str | None, root: Path) -> Callable[[Any], Any]:
+    """Map a saved path under the folder that held the checkpoint folder (``saved_in``'s parent) to
+    the same place under the folder that holds ``root`` now; other values pass unchanged."""
+    if saved_in is None:  # saved before the record
+        return lambda value: value
+    old, new = Path(saved_in).parent, root.resolve().parent
+
+    def move(value: Any) -> Any:
+        if not (isinstance(value, str) and old != new and Path(value).is_absolute()):
+            return value
+        resolved = Path(value).resolve()  # as saved_in is (a symlinked /tmp, say)
+        return str(new / resolved.relative_to(old)) if resolved.is_relative_to(old) else value
+
+    return move
+
+
 def _import_class(path: str) -> Any:
     """The object (a class) that ``path``, ``module:qualname``, names."""
     module, _, name = path.partition(":")
@@ -573,6 +589,7 @@ class AdversarialTrainer:
             "replay_buffers": save_replay_buffers,
             "history": self.history,
             "rng": _rng_state(),
+            "saved_in": str(folder.parent.resolve()),  # load() moves the paths below its folder with it
             "options": {  # what load() needs to go on logging and checkpointing as this run does
                 "log_folder": None if self.log_folder is None else str(self.log_folder),
                 "log_formats": list(self.log_formats),
@@ -610,7 +627,9 @@ class AdversarialTrainer:
         :param kwargs: trainer arguments over the saved ones: ``log_folder``, ``log_formats``,
             ``progress_bar`` and ``verbose`` are the run's unless given, and so are its iteration
             callbacks that have ``resume_kwargs()`` (``CheckpointEveryIterations``) unless
-            ``callbacks`` is given; the others (e.g. ``RobustnessEvalCallback``) must be passed again
+            ``callbacks`` is given; the others (e.g. ``RobustnessEvalCallback``) must be passed again.
+            Saved paths inside the folder that held ``path`` follow it when it was moved or copied
+            (a run moved from scratch to project storage logs and checkpoints where it now is).
 
         The models' zip files hold pickles (SB3's format), as do the replay buffers of format-1
         checkpoints: load only checkpoints you trust.
@@ -666,10 +685,12 @@ class AdversarialTrainer:
             models[agent] = model
         method = _import_class(state["method"])()
         method.load_state_dict(state["method_state"])
-        kwargs = {**state.get("options", {}), **kwargs}
+        moved = _path_mover(state.get("saved_in"), root)
+        kwargs = {**{key: moved(value) for key, value in state.get("options", {}).items()}, **kwargs}
         if "callbacks" not in kwargs:
             kwargs["callbacks"] = [
-                _import_class(saved["class"])(**saved["kwargs"]) for saved in state.get("callbacks", [])
+                _import_class(saved["class"])(**{key: moved(value) for key, value in saved["kwargs"].items()})
+                for saved in state.get("callbacks", [])
             ]
             if state.get("other_callbacks"):
                 warnings.warn(

@@ -10,9 +10,18 @@ and folders for the owner only (0600, 0700), which the rename would keep; they g
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+try:
+    import fcntl
+except ModuleNotFoundError:  # Windows
+    fcntl = None  # type: ignore[assignment]
 
 
 def _read_umask() -> int:
@@ -76,3 +85,45 @@ def publish(temporary: str | os.PathLike[str], path: str | os.PathLike[str]) -> 
         sync(temporary)
     os.replace(temporary, path)
     sync(os.path.dirname(os.path.abspath(path)))
+
+
+_HELD: dict[str, int] = {}
+"""The lock files this process holds, with how many nested ``exclusive_lock`` calls hold each."""
+
+
+@contextmanager
+def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold an advisory lock on the file ``path`` (created if absent) that other processes cannot take.
+
+    Another holder makes it raise ``BlockingIOError`` at once, naming the file. Nested calls of one
+    process on the same path pass (a sweep's run locks its folder, then trains it). The lock goes with
+    the process, so a killed holder leaves nothing to clean up. A filesystem without locks (a Lustre
+    mount without ``flock``) warns and goes on unlocked.
+    """
+    key = os.path.abspath(path)
+    if key in _HELD or fcntl is None:  # no fcntl: not a POSIX system, nothing to lock with
+        _HELD[key] = _HELD.get(key, 0) + 1
+        try:
+            yield
+        finally:
+            _HELD[key] -= 1
+            if not _HELD[key]:
+                del _HELD[key]
+        return
+    descriptor = os.open(key, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise BlockingIOError(errno.EWOULDBLOCK, "another process holds the lock", key) from None
+        except OSError as error:
+            warnings.warn(
+                f"{key}: this filesystem does not lock files ({error}); going on unlocked", stacklevel=3
+            )
+        _HELD[key] = 1
+        try:
+            yield
+        finally:
+            del _HELD[key]
+    finally:
+        os.close(descriptor)

@@ -650,3 +650,25 @@ def test_load_keeps_the_runs_task_and_settings(tmp_path: Path) -> None:
     (folder / (folder / "LATEST").read_text() / "trainer.json").write_text("{torn")
     with pytest.raises(ValueError, match=r"checkpoint-000001-\w+ is not a readable checkpoint: Expecting"):
         AdversarialTrainer.load(folder, env=_pendulum)
+
+
+def test_a_moved_run_resumes_into_its_new_folder(tmp_path: Path) -> None:
+    """The checkpoint records absolute paths; a run moved (scratch to project storage) must not write
+    into its old place when resumed with the saved callbacks and log folder."""
+    old, new = tmp_path / "scratch" / "run", tmp_path / "project" / "run"
+    first = trainer(
+        n_iterations=1,
+        callbacks=[CheckpointEveryIterations(str(old / "checkpoint"))],
+        log_folder=old / "logs",
+    )
+    with first:
+        first.learn()
+    new.parent.mkdir()
+    old.rename(new)
+    resumed = AdversarialTrainer.load(new / "checkpoint", env=_pendulum, n_iterations=2)
+    assert resumed.log_folder == new / "logs"
+    with resumed:
+        resumed.learn()
+    assert not old.exists()
+    assert (new / "checkpoint" / "LATEST").read_text().startswith("checkpoint-000002-")
+    assert (new / "logs" / "protagonist" / "progress_resumed_1.csv").is_file()
