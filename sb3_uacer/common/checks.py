@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -31,3 +33,26 @@ def check_bool(name: str, value: bool) -> bool:
     if not isinstance(value, bool | np.bool_):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+def check_kwargs(name: str, value: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``value`` as a dict of keyword arguments (``{}`` for None) if it is a mapping with str keys, else a
+    TypeError naming it (``**value`` would fail with one that does not)."""
+    if value is None:
+        return {}
+    if not (isinstance(value, Mapping) and all(isinstance(key, str) for key in value)):
+        raise TypeError(
+            f"{name} must be a mapping (dict) of keyword arguments (str keys) or None, got {value!r}"
+        )
+    return dict(value)
+
+
+def check_schedule(name: str, value: float | Callable[[float], float]) -> float | Callable[[float], float]:
+    """``value`` if it is an int, a float or a callable (a schedule of the progress remaining), another
+    real number (numpy's ``float32``, ``int64``, which SB3's ``FloatSchedule`` refuses with an assert) as
+    a Python float, else a ValueError naming it; a bool is refused (``FloatSchedule`` reads True as 1.0)."""
+    if (isinstance(value, int | float) and not isinstance(value, bool)) or callable(value):
+        return value
+    if is_number(value):
+        return float(value)
+    raise ValueError(f"{name} must be a number or a schedule (callable), got {value!r}")

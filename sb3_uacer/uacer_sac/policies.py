@@ -58,6 +58,12 @@ class EnsembleCritic(BaseModel):
     extractor, evaluated once per forward pass (SB3's ``ContinuousCritic`` gives each of its
     critics the same features too).
 
+    ``q_networks`` is one ``EnsembleMLP`` holding all K members as stacked weights, not SAC's list
+    of K ``nn.Sequential``: it has no ``len`` and no indexing. Member k's values are row k of the
+    forward pass, ``critic(obs, actions)[k]`` (``(batch,)``); its weights are the slices
+    ``q_networks.weights[l][k]``, ``q_networks.biases[l][k]``, ``q_networks.out_weight[k]`` and
+    ``q_networks.out_bias[k]``.
+
     :param n_critics: K, at least 2 (the ensemble std needs two members)
     :param activations: per critic, one activation name per hidden layer; ``None``: ``activation_fn``
     :param diverse_init: per-critic Gaussian initialisation (``EnsembleMLP.reset_parameters``)

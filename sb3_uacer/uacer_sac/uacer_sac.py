@@ -19,7 +19,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
-from sb3_uacer.common.checks import check_bool, check_count
+from sb3_uacer.common.checks import check_bool, check_count, check_kwargs, check_schedule
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.precision import check_precision, compute_dtype
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
@@ -126,7 +126,9 @@ class UACERSAC(SAC):
     ) -> None:
         check_precision(precision)
         self.precision = precision
-        self.aggregation = make_aggregation(aggregation, **(aggregation_kwargs or {}))
+        self.aggregation = make_aggregation(
+            aggregation, **check_kwargs("aggregation_kwargs", aggregation_kwargs)
+        )
         self.aggregation_kwargs = aggregation_kwargs
         if env is not None:
             env = maybe_make_env(env, verbose)
@@ -191,13 +193,13 @@ class UACERSAC(SAC):
         self.uniform_warmup = check_bool("uniform_warmup", self.uniform_warmup)
         # SB3 builds the optimisers with learning_rate only (Adam refuses NaN there, not inf): Adam never
         # sees the other two. A rate left None is learning_rate's, checked (and named) as learning_rate.
-        for name, rate in (
-            ("learning_rate", self.learning_rate),
-            ("qf_learning_rate", self.qf_learning_rate),
-            ("ent_coef_learning_rate", self.ent_coef_learning_rate),
-        ):
+        for name in ("learning_rate", "qf_learning_rate", "ent_coef_learning_rate"):
+            rate = getattr(self, name)
             if rate is None:
                 continue
+            if name != "learning_rate":  # SB3's own, whose type its FloatSchedule checks (an assert)
+                rate = check_schedule(name, rate)
+                setattr(self, name, rate)
             start = FloatSchedule(rate)(1.0)
             if not (math.isfinite(start) and start >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {start} at the start of training")
@@ -212,7 +214,8 @@ class UACERSAC(SAC):
         )
         dtype = compute_dtype(self.precision, self.device)  # refuses bf16 where the hardware lacks it
         if not isinstance(self.aggregation, QAggregation):  # a name given to load(), as the zoo does
-            self.aggregation = make_aggregation(self.aggregation, **(self.aggregation_kwargs or {}))
+            kwargs = check_kwargs("aggregation_kwargs", self.aggregation_kwargs)
+            self.aggregation = make_aggregation(self.aggregation, **kwargs)
         self.temperature_from_observation = self.ent_coef == "observation"
         if self.temperature_from_observation:
             # SAC's coefficient fixed at 1 times an actor that weights log pi by the observed temperature

@@ -12,6 +12,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
 from sb3_uacer import UACERSAC
+from sb3_uacer.common.aggregation import MeanStd, Min, QAggregation, make_aggregation
 from sb3_uacer.common.torch_layers import EnsembleMLP
 
 TINY = dict(net_arch=[8], n_critics=2)
@@ -67,11 +68,89 @@ def test_actor_learning_starts_takes_numpy_integers_as_ints() -> None:
         (dict(actor_learning_starts=-5), r"actor_learning_starts must be an integer >= 0, got -5"),
         (dict(uniform_warmup="no"), r"uniform_warmup must be True or False, got 'no'"),
         (dict(qf_learning_rate=math.nan), r"qf_learning_rate must be a finite number >= 0, got nan"),
+        (
+            dict(qf_learning_rate="x"),
+            r"qf_learning_rate must be a number or a schedule \(callable\), got 'x'",
+        ),
     ],
 )
 def test_load_checks_its_keyword_overrides(saved: Path, override: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         UACERSAC.load(saved, **override)
+
+
+NAMES = "constant, linear, mean, min, pessimism-dec, pessimism-inc, pessimism-min, tdu"
+
+
+@pytest.mark.parametrize("aggregation", [["tdu"], {"name": "tdu"}, None, 3])
+def test_aggregation_must_be_a_name_or_an_instance(aggregation: object) -> None:
+    message = (
+        rf"^aggregation must be a name \(str\) or a QAggregation instance such as Min\(\), "
+        rf"got {re.escape(repr(aggregation))}; allowed names: {NAMES}$"
+    )
+    with pytest.raises(TypeError, match=message):
+        make_model(aggregation=aggregation)
+
+
+@pytest.mark.parametrize(
+    ("aggregation", "instance"),
+    [(Min, r"Min\(\)"), (MeanStd, r"MeanStd\(\.\.\.\)"), (QAggregation, r"Min\(\)")],
+)
+def test_an_aggregation_class_is_refused_with_an_instance_to_pass(aggregation: type, instance: str) -> None:
+    message = (
+        r"^aggregation must be a name \(str\) or a QAggregation instance, got the class "
+        rf"{re.escape(repr(aggregation))}: pass an instance, e.g\. {instance}$"
+    )
+    with pytest.raises(TypeError, match=message):
+        make_model(aggregation=aggregation)
+    with pytest.raises(TypeError, match=message):
+        make_aggregation(aggregation)
+    assert make_model(aggregation=Min()).aggregation == Min()
+
+
+@pytest.mark.parametrize("kwargs", [[0.5], "beta", (), {1: 0.5}])
+def test_aggregation_kwargs_must_be_a_mapping(kwargs: object) -> None:
+    message = (
+        r"^aggregation_kwargs must be a mapping \(dict\) of keyword arguments \(str keys\) or None, "
+        rf"got {re.escape(repr(kwargs))}$"
+    )
+    with pytest.raises(TypeError, match=message):
+        make_model(aggregation="constant", aggregation_kwargs=kwargs)
+
+
+def test_load_checks_the_aggregation_it_is_given(saved: Path) -> None:
+    with pytest.raises(TypeError, match=r"^aggregation must be a name \(str\) or a QAggregation instance"):
+        UACERSAC.load(saved, aggregation=["tdu"])
+    with pytest.raises(
+        TypeError, match=r"^aggregation must be a name \(str\) or a QAggregation instance, got the"
+    ):
+        UACERSAC.load(saved, aggregation=Min)
+    with pytest.raises(
+        TypeError, match=r"^aggregation_kwargs must be a mapping \(dict\) of keyword arguments"
+    ):
+        UACERSAC.load(saved, aggregation="constant", aggregation_kwargs=[0.5])
+
+
+@pytest.mark.parametrize("name", ["qf_learning_rate", "ent_coef_learning_rate"])
+@pytest.mark.parametrize("rate", ["x", "fast", True, [1e-3]])
+def test_the_other_learning_rates_must_be_numbers_or_schedules(name: str, rate: object) -> None:
+    message = rf"^{name} must be a number or a schedule \(callable\), got {re.escape(repr(rate))}$"
+    with pytest.raises(ValueError, match=message):
+        make_model(**{name: rate})
+
+
+def test_the_other_learning_rates_take_numpy_numbers_as_floats() -> None:
+    model = make_model(qf_learning_rate=np.float32(0.5), ent_coef_learning_rate=np.int64(0))
+    assert (model.qf_lr_schedule(1.0), model.ent_coef_lr_schedule(1.0)) == (0.5, 0.0)
+    assert type(model.qf_learning_rate) is float and type(model.ent_coef_learning_rate) is float
+
+
+def test_learning_rate_keeps_sb3s_own_check() -> None:
+    """SB3 checks learning_rate (FloatSchedule's assert); UACERSAC leaves it so."""
+    with pytest.raises(
+        AssertionError, match="The learning rate schedule must be a float or a callable, not x"
+    ):
+        make_model(learning_rate="x")
 
 
 def test_load_keeps_a_good_override(saved: Path) -> None:
