@@ -34,6 +34,7 @@ import ast
 import copy
 import inspect
 import json
+import os
 import re
 import shlex
 import sys
@@ -48,6 +49,7 @@ from stable_baselines3 import SAC
 
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
+from sb3_uacer.adversarial.trainer import LATEST
 from sb3_uacer.common.checks import is_integer, is_number
 from sb3_uacer.common.files import exclusive_lock, publish, write_atomic
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
@@ -630,6 +632,26 @@ def build_trainer(
     )
 
 
+def _checkpoint_at(root: Path, iteration: int) -> Path | None:
+    """The newest checkpoint folder in ``root`` if it holds ``iteration``'s models, else None."""
+    try:
+        folder = root / (root / LATEST).read_text().strip()
+        saved = json.loads((folder / "trainer.json").read_text())["iteration"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return folder if saved == iteration else None
+
+
+def _linked(source: Path, link: Path) -> bool:
+    """Hard-link ``source`` as ``link``: the final models are the last checkpoint's files, not a second
+    copy (~25 MB per paper run); False where the filesystem has no hard links."""
+    try:
+        os.link(source, link)
+    except OSError:
+        return False
+    return True
+
+
 def train(
     config_path: str | Path,
     task: str,
@@ -697,8 +719,11 @@ def train(
             handle.write(shlex.join(["python", "-m", "sb3_uacer", *sys.argv[1:]]) + "\n")
         with trainer:
             trainer.learn()
+        last = _checkpoint_at(checkpoint, trainer.iteration)
         for agent, model in trainer.models.items():  # whole or not at all: a finished run is one with both
             partial = folder / f".{agent}.partial.zip"
-            model.save(partial)
+            partial.unlink(missing_ok=True)  # left by a kill
+            if last is None or not _linked(last / f"{agent}.zip", partial):
+                model.save(partial)
             publish(partial, folder / f"{agent}.zip")
     return trainer, folder

@@ -34,10 +34,11 @@ policy_kwargs of SB3's SAC with QARL or MixedNE-LD) fails at run time, in that r
 Each run trains in its own process (``experiment.train``) with its output, and the traceback if it fails,
 in ``<run folder>/sweep.log``; a failed run does not stop the others. A run is finished when its
 checkpoint reached n_iterations and its final models (``protagonist.zip``, and ``adversary.zip`` when it
-has an adversary) were saved after that checkpoint. Finished runs are skipped, runs with a checkpoint
+has an adversary) are that checkpoint's. Finished runs are skipped, runs with a checkpoint
 resume from it, and a folder without a checkpoint (a run killed or failed in its first iteration) is
 emptied, but for its sweep.log, and started again: running the sweep again completes interrupted and
-failed runs. Run one sweep per output folder at a time. A folder whose checkpoint is gone but that
+failed runs. A run that another process trains (a second sweep on the folder) fails, untouched
+(``experiment.run_lock``). A folder whose checkpoint is gone but that
 holds final models is never emptied: with a record that reached n_iterations it is finished (so a
 finished run's ``checkpoint/``, most of its disk, ~77 GB over the paper's study by estimate, may be
 removed), otherwise its resume fails and says so.
@@ -75,6 +76,7 @@ import tempfile
 import threading
 import time
 import traceback
+import zipfile
 from collections import Counter
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stderr, redirect_stdout
@@ -327,11 +329,22 @@ def load_study(path: str | Path) -> Study:
     )
 
 
+def _zip_members(path: Path) -> list[tuple[str, int, int]] | None:
+    """The members of a zip file (name, CRC-32, size) from its central directory; None if unreadable."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return sorted((info.filename, info.CRC, info.file_size) for info in archive.infolist())
+    except (OSError, zipfile.BadZipFile):
+        return None
+
+
 def plan(run: Run) -> tuple[Action, int]:
     """What a sweep does with ``run`` now, and the iteration its checkpoint reached (0: none).
 
-    A finished run's models are newer than its last checkpoint: models saved by a shorter earlier
-    budget, or lost after the checkpoint, make it resume (which saves them again).
+    A finished run's final models are its last checkpoint's, which reached ``n_iterations``: the
+    same members in their zips (read from the zips' directories, so a copy that changes file times
+    is still finished). Models of a shorter earlier budget, or lost after the checkpoint, make it
+    resume (which saves them again).
     """
     latest = run.folder / "checkpoint" / LATEST
     if not latest.is_file():
@@ -351,10 +364,11 @@ def plan(run: Run) -> tuple[Action, int]:
         iteration, agents = int(state["iteration"]), list(state["models"])
     except (OSError, ValueError, KeyError, TypeError):
         return "resume", 0  # the resume fails and reports what is wrong; nothing is removed
-    published = latest.stat().st_mtime_ns
-    models = [run.folder / f"{agent}.zip" for agent in agents]
+    checkpoint = latest.parent / latest.read_text().strip()
     if iteration >= run.n_iterations and all(
-        model.is_file() and model.stat().st_mtime_ns >= published for model in models
+        (final := _zip_members(run.folder / f"{agent}.zip")) is not None
+        and final == _zip_members(checkpoint / f"{agent}.zip")
+        for agent in agents
     ):
         return "skip", iteration
     return "resume", iteration

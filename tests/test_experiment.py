@@ -1,6 +1,7 @@
 """Adversarial runs from the YAML configs: the CLI end to end, config errors, every config builds."""
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -59,7 +60,9 @@ def test_train_resume_worst_case_and_report(tmp_path: Path) -> None:
     meta = json.loads((run / "config.json").read_text())
     assert meta["method"] == "rarl_uacer" and meta["n_critics"] == 2 and meta["config"]["n_iterations"] == 4
     assert len((run / "command.txt").read_text().splitlines()) == 2
-    assert (run / "protagonist.zip").is_file() and (run / "adversary.zip").is_file()
+    last = run / "checkpoint" / (run / "checkpoint" / "LATEST").read_text()
+    for agent in ("protagonist", "adversary"):  # the last checkpoint's files, not a second copy
+        assert os.path.samefile(run / f"{agent}.zip", last / f"{agent}.zip")
     assert (run / "logs" / "protagonist" / "progress.csv").is_file()
 
     cli("worst-case", str(run), "-M", "1", "--episodes-per-iteration", "1", "--eval-episodes", "2")
@@ -725,10 +728,12 @@ def test_per_sweep_episode_seeds_come_from_the_runs_seed(tmp_path: Path) -> None
         )
 
 
+@pytest.mark.parametrize("hard_links", [True, False])
 def test_a_final_model_is_written_whole_or_not_at_all(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, hard_links: bool
 ) -> None:
-    """A kill while the final models are saved must not leave a zip that marks the run finished."""
+    """A kill while the final models are linked (or, without hard links, saved) must not leave a zip
+    that marks the run finished."""
 
     save = experiment.ALGOS["uacer_sac"].save
 
@@ -738,13 +743,24 @@ def test_a_final_model_is_written_whole_or_not_at_all(
         Path(path).write_bytes(b"PK")  # a final model, torn
         raise KeyboardInterrupt
 
+    def no_hard_links(source: object, link: object) -> None:
+        raise OSError(1, "Operation not permitted")
+
+    def killed_while_publishing(temporary: Path, path: Path) -> None:
+        raise KeyboardInterrupt
+
     monkeypatch.setattr(experiment.ALGOS["uacer_sac"], "save", killed_while_saving)
+    if hard_links:
+        monkeypatch.setattr(experiment, "publish", killed_while_publishing)
+    else:
+        monkeypatch.setattr(experiment.os, "link", no_hard_links)
     with pytest.raises(KeyboardInterrupt):
         experiment.train(
             "zoo_configs/adversarial/sac.yml", "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY
         )
     folder = tmp_path / "Pendulum" / "sac" / "seed_0"
     assert not (folder / "protagonist.zip").exists()
+    assert (folder / ".protagonist.partial.zip").exists()  # what the resume replaces
 
 
 def test_the_config_documentation_names_every_key() -> None:

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -168,15 +169,23 @@ def test_without_ray_the_error_says_how_to_install_it(
     assert "error: --ray needs Ray: pip install 'sb3-uacer[ray]'" in capsys.readouterr().err
 
 
+def write_model(path: Path, content: str) -> None:
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("data", content)
+
+
 def write_checkpoint(folder: Path, iteration: int, agents: tuple[str, ...]) -> None:
     checkpoint = folder / "checkpoint" / f"checkpoint-{iteration:06d}-x"
     checkpoint.mkdir(parents=True)
     state = {"iteration": iteration, "models": dict.fromkeys(agents, "sb3_uacer.UACERSAC")}
     (checkpoint / "trainer.json").write_text(json.dumps(state))
+    for agent in agents:
+        write_model(checkpoint / f"{agent}.zip", f"{agent} at {iteration}")
     (folder / "checkpoint" / "LATEST").write_text(checkpoint.name)
 
 
 def test_the_plan_reads_the_checkpoint_and_the_final_models(tmp_path: Path) -> None:
+    """Finished: the final models are the last checkpoint's (their zips' members), whatever their file times."""
     run = sweep.Run(Path("c.yml"), "Pendulum", 0, 2, (), tmp_path, tmp_path / "Pendulum" / "x" / "seed_0")
     assert sweep.plan(run) == ("start", 0)
     run.folder.mkdir(parents=True)
@@ -184,12 +193,16 @@ def test_the_plan_reads_the_checkpoint_and_the_final_models(tmp_path: Path) -> N
     write_checkpoint(run.folder, 2, ("protagonist", "adversary"))
     assert sweep.plan(run) == ("resume", 2)  # killed before the final models were saved
     for agent in ("protagonist", "adversary"):
-        (run.folder / f"{agent}.zip").write_text("model")
+        write_model(run.folder / f"{agent}.zip", f"{agent} at 2")
     assert sweep.plan(run) == ("skip", 2)
     assert sweep.plan(dataclasses.replace(run, n_iterations=3)) == ("resume", 2)
     latest = run.folder / "checkpoint" / "LATEST"
     os.utime(run.folder / "adversary.zip", ns=(0, latest.stat().st_mtime_ns - 10**9))
-    assert sweep.plan(run) == ("resume", 2)  # a model from before the last checkpoint
+    assert sweep.plan(run) == ("skip", 2)  # copied by a cp -r or tar that gave it an older time
+    write_model(run.folder / "adversary.zip", "adversary at 1")
+    assert sweep.plan(run) == ("resume", 2)  # a model of an earlier, shorter budget
+    (run.folder / "adversary.zip").write_text("torn")
+    assert sweep.plan(run) == ("resume", 2)
     (run.folder / "adversary.zip").unlink()
     assert sweep.plan(run) == ("resume", 2)
 
