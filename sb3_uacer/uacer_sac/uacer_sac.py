@@ -14,6 +14,7 @@ from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
 from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
 from stable_baselines3.sac import SAC
@@ -435,7 +436,20 @@ class UACERSAC(SAC):
 
         The saved aggregation is an object, so ``aggregation_kwargs`` alone cannot rebuild it (SB3 would
         set them aside unused), and the saved kwargs belong to the saved aggregation, not a new one.
+        ``policy_kwargs`` given without ``critic_activations`` get the saved ones (the critics' draw,
+        which the model added to its ``policy_kwargs``; SB3 refuses any difference from the saved).
         """
+        if "policy_kwargs" in kwargs and "critic_activations" not in (kwargs["policy_kwargs"] or {}):
+            start = path.tell() if isinstance(path, io.BufferedIOBase) else 0
+            data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=custom_objects)
+            if isinstance(path, io.BufferedIOBase):  # SB3 reads it again
+                path.seek(start)
+            saved = (data or {}).get("policy_kwargs", {})
+            if "critic_activations" in saved:
+                kwargs["policy_kwargs"] = {
+                    **(kwargs["policy_kwargs"] or {}),
+                    "critic_activations": saved["critic_activations"],
+                }
         if "aggregation_kwargs" in kwargs and "aggregation" not in kwargs:
             raise ValueError(
                 f"aggregation_kwargs {kwargs['aggregation_kwargs']} given to load() without aggregation: "

@@ -557,3 +557,20 @@ def test_the_statistics_are_means_since_the_last_dump_logs(tmp_path: Path) -> No
     assert model._n_stat_steps == 1
     model.learn(1)  # a fresh learn() (its step count reset: no training yet) drops the pending means
     assert model._n_stat_steps == 0
+
+
+@pytest.mark.parametrize("stream", [False, True])
+def test_load_with_the_policy_kwargs_a_user_gave_keeps_the_drawn_activations(
+    tmp_path: Path, stream: bool
+) -> None:
+    """SB3 refuses policy_kwargs that differ from the saved, which hold the critics' draw as well."""
+    model = make_model()
+    model.save(tmp_path / "model")
+    if stream:
+        with (tmp_path / "model.zip").open("rb") as source:
+            loaded = UACERSAC.load(source, policy_kwargs=TINY)
+    else:
+        loaded = UACERSAC.load(tmp_path / "model.zip", policy_kwargs=TINY)
+    assert loaded.policy.critic_activations == model.policy.critic_activations
+    with pytest.raises(ValueError, match="The specified policy kwargs do not equal the stored policy kwargs"):
+        UACERSAC.load(tmp_path / "model", policy_kwargs={**TINY, "n_critics": 4})
