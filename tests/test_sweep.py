@@ -11,8 +11,10 @@ import sys
 import time
 import zipfile
 from collections.abc import Iterator
+from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -436,35 +438,49 @@ def test_a_signalled_run_process_reports_why_it_stopped(tmp_path: Path) -> None:
     assert time.monotonic() - started < 30
 
 
-def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: Path) -> None:
-    """A scheduler's SIGTERM: exit status 130, no run process left behind, the last checkpoint loadable."""
-    output = tmp_path / "runs"
+@contextmanager
+def live_sweep(tmp_path: Path, **popen: Any) -> Iterator[tuple[subprocess.Popen, sweep.Run, int]]:
+    """A one-run sweep (500 iterations) in its own process once the run has a checkpoint: the sweep's
+    process, the run and the run's process id."""
     study = write_study(
-        tmp_path, output=str(output), configs=[str(CONFIGS / "sac.yml")], seeds=[0], n_iterations=500
+        tmp_path,
+        output=str(tmp_path / "runs"),
+        configs=[str(CONFIGS / "sac.yml")],
+        seeds=[0],
+        n_iterations=500,
     )
     run = sweep.load_study(study).runs[0]
     latest = run.folder / "checkpoint" / "LATEST"
     command = [sys.executable, "-m", "sb3_uacer", "sweep", "--config", str(study), "--workers", "1"]
-    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+    with subprocess.Popen(command, **popen) as process:
         deadline = time.monotonic() + 300
         while not latest.is_file() and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         assert latest.is_file(), "no checkpoint within 300 s"
         children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
         # the run's process (multiprocessing's resource tracker, the other child, ends after the sweep)
-        runs = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
-        assert len(runs) == 1
+        (pid,) = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        yield process, run, int(pid)
+
+
+def test_sigterm_stops_the_runs_processes_and_keeps_their_checkpoints(tmp_path: Path) -> None:
+    """A scheduler's SIGTERM: exit status 130, no run process left behind, the last checkpoint loadable."""
+    with live_sweep(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as (
+        process,
+        run,
+        pid,
+    ):
         process.send_signal(signal.SIGTERM)
         try:
             _, stderr = process.communicate(timeout=120)
         except subprocess.TimeoutExpired:
-            for pid in (process.pid, int(runs[0])):
-                os.kill(pid, signal.SIGKILL)
+            for each in (process.pid, pid):
+                os.kill(each, signal.SIGKILL)
             raise
     assert process.returncode == 130
     assert "interrupted: the runs keep their checkpoints; run the sweep again to resume" in stderr
     assert "leaked" not in stderr  # the run's process unwound and released its semaphores
-    assert not Path(f"/proc/{runs[0]}").exists(), "the run's process was left running"
+    assert not Path(f"/proc/{pid}").exists(), "the run's process was left running"
     assert (run.folder / sweep.LOG_FILE).read_text().splitlines()[-1].endswith(" stopped by SIGTERM")
     config = experiment.load_config(CONFIGS / "sac.yml", "Pendulum", TINY)
     resumed = experiment.AdversarialTrainer.load(
@@ -478,26 +494,13 @@ def test_a_live_run_is_locked_and_its_process_stops_when_the_sweep_is_killed(
 ) -> None:
     """A second sweep (or train) on a run that another sweep trains fails and leaves it alone; a sweep
     killed by SIGKILL (no chance to terminate its runs) takes its run's process with it."""
-    output = tmp_path / "runs"
-    study = write_study(
-        tmp_path, output=str(output), configs=[str(CONFIGS / "sac.yml")], seeds=[0], n_iterations=500
-    )
-    run = sweep.load_study(study).runs[0]
-    latest = run.folder / "checkpoint" / "LATEST"
-    command = [sys.executable, "-m", "sb3_uacer", "sweep", "--config", str(study), "--workers", "1"]
-    with subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as process:
-        deadline = time.monotonic() + 300
-        while not latest.is_file() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert latest.is_file(), "no checkpoint within 300 s"
-        children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
-        (pid,) = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    with live_sweep(tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as (process, run, pid):
         monkeypatch.setattr(sweep, "keep_freed_memory", lambda: None)  # this test process's malloc stays
         error = sweep.train_run(run, threads=1)
         message = f"{run.folder} is being trained by another process (it holds {experiment.run_lock_file(run.folder)})"
         assert error is not None and error.startswith(f"RunInUse: {message}: one sweep or train")
         with pytest.raises(experiment.RunInUse, match=re.escape(message)):
-            experiment.train(CONFIGS / "sac.yml", "Pendulum", 0, 500, output, params=TINY, resume=True)
+            experiment.train(CONFIGS / "sac.yml", "Pendulum", 0, 500, run.output, params=TINY, resume=True)
         process.kill()
         process.wait()
     deadline = time.monotonic() + 120
