@@ -112,11 +112,19 @@ def test_a_second_run_in_the_same_folder_needs_resume(tmp_path: Path) -> None:
     assert (tmp_path / "Pendulum" / "sac" / "seed_0" / "robustness.npz").is_file()  # its record stays
 
 
+def _tree(folder: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file below ``folder`` (the lock files beside the runs included): its bytes and time."""
+    return {
+        str(path.relative_to(folder)): (path.read_bytes(), path.stat().st_mtime_ns)
+        for path in sorted(folder.rglob("*"))
+        if path.is_file()
+    }
+
+
 def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Path) -> None:
     config = "zoo_configs/adversarial/sac.yml"
     experiment.train(config, "Pendulum", n_iterations=1, log_folder=tmp_path, params=TINY, progress_bar=False)
-    run = tmp_path / "Pendulum" / "sac" / "seed_0"
-    written = {name: (run / name).read_text() for name in ("config.json", "command.txt")}
+    written = _tree(tmp_path)
     changed = [*TINY, "protagonist.learning_rate:0.5", "env_kwargs:{horizon: 40}"]
     with pytest.raises(
         experiment.ConfigError,
@@ -125,7 +133,7 @@ def test_a_resume_with_other_settings_is_refused_and_writes_nothing(tmp_path: Pa
         r"settings \(--params key:value sets one; only n_iterations, checkpoint_every, log_formats may change\)",
     ):
         experiment.train(config, "Pendulum", n_iterations=2, log_folder=tmp_path, params=changed, resume=True)
-    assert {name: (run / name).read_text() for name in written} == written
+    assert _tree(tmp_path) == written
 
 
 def test_changed_settings_leave_out_the_budget_and_the_defaults_older_runs_did_not_write() -> None:

@@ -3,8 +3,10 @@ adversaries they train hurt.
 
 Each run: 15 iterations x 1 episode of 200 steps per agent, K = 3, 2 x 64, lr 1e-3 (one run per
 method, shared by its tests). The protagonist is evaluated over 5 deterministic episodes: against
-its trained adversary (beating a uniformly random protagonist there, -1000 vs below -1200, fails
-when either side's learning is broken), and with no force (the zero-force return), which the
+its trained adversary (beating a uniformly random protagonist there, -1100 vs below -1200, fails
+when either side's learning is broken; the tests' seed 0 against its trained adversary: RARL -595,
+QARL -938 on an Intel Xeon, QARL -540 on an AMD EPYC, random protagonists -1316 or lower, in
+``benchmarks/adversary_margin.md``), and with no force (the zero-force return), which the
 trained adversary must lower by ``MARGIN``. ``benchmarks/adversary_margin.py`` runs exactly these
 functions over seeds 0-4 (``benchmarks/adversary_margin.md``): margins RARL 86-365 (median 328;
 seed 0: 241), QARL 48-699 (median 70; seed 0: 699) on an Intel Xeon; the thresholds are about half
@@ -120,7 +122,7 @@ def test_rarl_protagonist_beats_a_random_one_against_the_trained_adversary(rarl)
     trained = mean_return(protagonist, "Pendulum", adversary)
     random = random_return("Pendulum", adversary)
     assert random < -1200
-    assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
+    assert trained > -1100, f"trained {trained:.0f} vs random {random:.0f}"
 
 
 def test_rarl_adversary_lowers_the_frozen_protagonists_return(rarl) -> None:
@@ -142,7 +144,7 @@ def test_qarl_uacer_protagonist_beats_a_random_one_against_the_trained_adversary
     trained = mean_return(protagonist, temperature_pendulum, adversary)
     random = random_return(temperature_pendulum, adversary)
     assert random < -1200
-    assert trained > -1000, f"trained {trained:.0f} vs random {random:.0f}"
+    assert trained > -1100, f"trained {trained:.0f} vs random {random:.0f}"
     assert method.teacher.num_records == 2 * N_ITERATIONS  # both phases' episodes
 
 

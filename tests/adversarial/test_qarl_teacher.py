@@ -86,7 +86,7 @@ def test_below_bound_keeps_k_and_clears_records() -> None:
 def test_mean_exactly_at_bound_attempts_the_update() -> None:
     teacher = QARLTemperatureTeacher(10.0)
     outcome = _feed(teacher, teacher.sample(30, np.random.default_rng(1)), np.full(30, 10.0))
-    assert outcome.status != "below_bound"
+    assert (outcome.status, outcome.mean_return) == ("updated", 10.0)  # the optimiser ran (its answer kept)
 
 
 def test_high_returns_step_just_inside_the_trust_region_then_reach_the_target() -> None:

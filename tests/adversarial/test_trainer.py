@@ -200,8 +200,11 @@ def test_sb3_callbacks_keep_counting_across_iterations(tmp_path: Path) -> None:
     ]
 
 
-def test_one_logger_per_model_for_the_whole_run(tmp_path: Path) -> None:
+def test_one_logger_per_model_for_the_whole_run_and_one_progress_bar(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     trainer(n_iterations=3, log_folder=tmp_path, progress_bar=True).learn()
+    assert "3/3" in capsys.readouterr().err.rsplit("\r", 1)[-1]  # the bar over the iterations, at its end
     for agent in ("protagonist", "adversary"):
         lines = (tmp_path / agent / "progress.csv").read_text().splitlines()
         header = lines[0].split(",")

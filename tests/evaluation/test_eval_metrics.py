@@ -42,9 +42,24 @@ def test_a_fall_from_zero_is_an_infinite_decrease():
     assert training_stability([0.0, -1.0, -1.0]) == math.inf
 
 
-@pytest.mark.parametrize("robustness", [[], [3.0], [[1.0, 2.0]], [1.0, math.nan], [1.0, math.inf]])
-def test_training_stability_refuses_too_short_or_non_finite_input(robustness):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize(
+    ("robustness", "message"),
+    [
+        ([], r"^training stability needs a 1-D sequence of at least two evaluations, got array\(\[\]"),
+        (
+            [3.0],
+            r"^training stability needs a 1-D sequence of at least two evaluations, got array\(\[3\.\]\)$",
+        ),
+        (
+            [[1.0, 2.0]],
+            r"^training stability needs a 1-D sequence of at least two evaluations, got array\(\[\[1",
+        ),
+        ([1.0, math.nan], r"^robustness numbers must be finite, got array\(\[ 1., nan\]\)$"),
+        ([1.0, math.inf], r"^robustness numbers must be finite, got array\(\[ 1., inf\]\)$"),
+    ],
+)
+def test_training_stability_refuses_too_short_or_non_finite_input(robustness, message):
+    with pytest.raises(ValueError, match=message):
         training_stability(robustness)
 
 
@@ -97,11 +112,11 @@ def test_the_default_band_is_the_reference_codes():
 
 
 def test_confidence_band_refuses_bad_input():
-    with pytest.raises(ValueError, match="inf"):
+    with pytest.raises(ValueError, match=r"^curves must not contain inf \(NaN marks a missing value\)$"):
         confidence_band([[1.0, math.inf]])
-    with pytest.raises(ValueError, match="confidence"):
+    with pytest.raises(ValueError, match=r"^confidence must be in \(0, 1\), got 1.0$"):
         confidence_band([[1.0]], confidence=1.0)
-    with pytest.raises(ValueError, match="2-D"):
+    with pytest.raises(ValueError, match=r"^curves must be 2-D \(seeds x points\), got shape \(2, 2, 2\)$"):
         confidence_band(np.zeros((2, 2, 2)))
     with pytest.raises(ValueError, match=r"ddof must be 0 .* or 1 .*, got 2"):
         confidence_band([[1.0]], ddof=2)

@@ -1,6 +1,7 @@
 """report() on synthetic run folders: every file, the hand-computed numbers, and graceful degradation."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -147,7 +148,9 @@ def test_an_empty_runs_folder_gives_a_report_with_a_note_and_a_missing_one_raise
     result = report(tmp_path / "runs", tmp_path / "out")
     assert [path.name for path in result.files] == ["summary.json", "report.md"]
     assert f"no runs found in {tmp_path / 'runs'}" in result.notes
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(
+        FileNotFoundError, match=rf"^runs folder {re.escape(str(tmp_path / 'missing'))} does not exist$"
+    ):
         report(tmp_path / "missing", tmp_path / "out")
 
 

@@ -301,7 +301,7 @@ def test_bad_settings_are_refused_early(make_model, pendulum_view, small_grid, t
         evaluate_robustness(model, pendulum_view(), small_grid, n_eval_episodes=0)
     with pytest.raises(ValueError, match=r"^the robustness eval env must have no adversary"):
         evaluate_robustness(model, ProtagonistView("Pendulum", opponent=lambda obs: np.ones(1)), small_grid)
-    with pytest.raises(ValueError, match="no adversary"):
+    with pytest.raises(ValueError, match=r"^the robustness eval env must have no adversary"):
         RobustnessEvalCallback(ProtagonistView("Pendulum", opponent=lambda obs: np.ones(1)), small_grid)
     with pytest.raises(TypeError, match="ProtagonistView"):
         RobustnessEvalCallback(AdversaryView("Pendulum"), small_grid)

@@ -49,6 +49,22 @@ def test_a_rate_left_none_is_checked_and_named_as_learning_rate() -> None:
     assert (model.qf_lr_schedule(1.0), model.ent_coef_lr_schedule(1.0)) == (0.0, 1e-3)
 
 
+def test_a_negative_qf_learning_rate_is_refused_at_construction() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"^qf_learning_rate must be a finite number >= 0, got -0.001 at the start of training$",
+    ):
+        make_model(qf_learning_rate=-1e-3)
+
+
+@pytest.mark.parametrize("value", ["no", 1, None])
+def test_uniform_warmup_must_be_a_bool(value: object) -> None:
+    with pytest.raises(
+        ValueError, match=rf"^uniform_warmup must be True or False, got {re.escape(repr(value))}$"
+    ):
+        make_model(uniform_warmup=value)
+
+
 @pytest.mark.parametrize("value", [math.nan, 10.5, True, "100", None, -1])
 def test_actor_learning_starts_must_be_an_integer_count(value: object) -> None:
     with pytest.raises(

@@ -120,17 +120,39 @@ def test_custom_optimizer_like_sac(
 
 
 def test_default_adam_is_fused() -> None:
-    """The one intended optimiser difference: SB3's default Adam, in its fused form (faster, same update)."""
+    """The one intended optimiser difference: the actor's and critics' default Adam is the fused one."""
     model = UACERSAC("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(net_arch=[8]))
     assert model.actor.optimizer.defaults["fused"] and model.critic.optimizer.defaults["fused"]
 
 
-def test_use_sde_resamples_the_exploration_matrix_each_gradient_step() -> None:
-    model = UACERSAC("MlpPolicy", "Pendulum-v1", use_sde=True, policy_kwargs=dict(net_arch=[8]), **SMALL)
+@pytest.mark.parametrize("actor_learning_starts", [0, 10_000])  # the actor learns / only the critics do
+def test_use_sde_resamples_the_exploration_matrix_each_gradient_step(actor_learning_starts: int) -> None:
+    model = UACERSAC(
+        "MlpPolicy",
+        "Pendulum-v1",
+        use_sde=True,
+        actor_learning_starts=actor_learning_starts,
+        policy_kwargs=dict(net_arch=[8]),
+        **SMALL,
+    )
     model.learn(20)
     before = model.actor.action_dist.exploration_mat.clone()
-    model.train(gradient_steps=1, batch_size=8)
-    assert not th.equal(model.actor.action_dist.exploration_mat, before)
+    used = []  # the exploration matrix each action_log_prob call samples with
+    action_log_prob = model.actor.action_log_prob
+
+    def recording_action_log_prob(obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        used.append(model.actor.action_dist.exploration_mat.clone())
+        return action_log_prob(obs)
+
+    model.actor.action_log_prob = recording_action_log_prob
+    gradient_steps = 3
+    model.train(gradient_steps=gradient_steps, batch_size=8)
+    assert len(used) == 2 * gradient_steps  # the actor loss's and the target's actions, each step
+    per_step = used[::2]
+    for step in range(gradient_steps):  # one matrix per step, for its actor loss and its target alike
+        assert th.equal(used[2 * step + 1], per_step[step])
+    # a fresh matrix in every step: unlike the one from learn() and unlike every other step's
+    assert all(not th.equal(a, b) for a, b in itertools.combinations([before, *per_step], 2))
 
 
 def test_n_envs_collect_and_update_like_sac() -> None:

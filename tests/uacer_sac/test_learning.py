@@ -1,8 +1,9 @@
 """UACERSAC learns: a short Pendulum run must clearly beat a random policy.
 
-Measured with this configuration (4000 steps, K = 3, 2 x 64, lr 1e-3, 5 deterministic episodes):
-seeds 0 / 1 / 2 reached -213 / -535 / -405; a random policy scores about -1200 on the same
-episodes. The threshold -700 leaves room for platform noise but fails with broken gradients.
+Measured with this configuration (4000 steps, K = 3, 2 x 64, lr 1e-3, 5 deterministic episodes) by
+``benchmarks/learning_threshold.py`` (``benchmarks/learning_threshold.md``): seeds 0-4 reached -213 to
+-385 (seed 0: -213); a random policy scores -1333 on the same episodes. The threshold -700 leaves room
+for platform noise but fails with broken gradients.
 """
 
 import gymnasium as gym
@@ -27,17 +28,21 @@ class RandomPolicy:
         return self.rng.uniform(-2, 2, size=(len(obs), 1)).astype(np.float32), None
 
 
-def test_pendulum_beats_random_policy() -> None:
+def train(seed: int) -> UACERSAC:
+    """The test's run (``benchmarks/learning_threshold.py`` runs it for more seeds)."""
     model = UACERSAC(
         "MlpPolicy",
         "Pendulum-v1",
         learning_rate=1e-3,
         learning_starts=200,
-        seed=0,
+        seed=seed,
         policy_kwargs=dict(net_arch=[64, 64], n_critics=3),
     )
-    model.learn(4000)
+    return model.learn(4000)
+
+
+def test_pendulum_beats_random_policy() -> None:
     random_return = evaluate(RandomPolicy())
-    trained_return = evaluate(model)
+    trained_return = evaluate(train(seed=0))
     assert random_return < -900
     assert trained_return > -700, f"trained {trained_return:.0f} vs random {random_return:.0f}"

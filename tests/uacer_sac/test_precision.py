@@ -100,6 +100,72 @@ def test_precision_names_and_missing_hardware_are_clear_errors(monkeypatch: pyte
     assert make_model(precision="fp32").precision == "fp32"
 
 
+def fake_cuda(monkeypatch: pytest.MonkeyPatch, available: bool, native_bf16: bool) -> list[object]:
+    """Make torch report a CUDA device (named "Fake GPU") with or without native bf16; returns the
+    devices ``get_device_name`` was asked about. Its bf16 is emulated when not native."""
+    named: list[object] = []
+    monkeypatch.setattr(th.cuda, "is_available", lambda: available)
+    monkeypatch.setattr(
+        th.cuda, "is_bf16_supported", lambda including_emulation=True: native_bf16 or including_emulation
+    )
+    monkeypatch.setattr(th.cuda, "get_device_name", lambda device=None: named.append(device) or "Fake GPU")
+    return named
+
+
+def test_bf16_on_cuda_needs_a_gpu_with_native_bf16(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The CUDA side of ``bf16_unsupported_reason``, run without a GPU (tests/test_cuda.py needs one)."""
+    fake_cuda(monkeypatch, available=False, native_bf16=True)
+    assert precision.bf16_unsupported_reason("cuda") == "CUDA is not available"
+    assert not precision.bf16_supported("cuda")
+
+    named = fake_cuda(monkeypatch, available=True, native_bf16=False)  # bf16 only emulated
+    assert precision.bf16_unsupported_reason("cuda:1") == (
+        "the GPU Fake GPU has no native bf16 (needs compute capability >= 8.0)"
+    )
+    assert named == [th.device("cuda:1")]
+    with pytest.raises(ValueError) as refused:
+        precision.compute_dtype("bf16", "cuda")
+    assert str(refused.value) == (
+        "precision='bf16' needs native bf16 matmuls: the GPU Fake GPU has no native bf16 "
+        "(needs compute capability >= 8.0); use precision='fp32'"
+    )
+
+    fake_cuda(monkeypatch, available=True, native_bf16=True)
+    assert precision.bf16_unsupported_reason("cuda") is None
+    assert precision.bf16_supported(th.device("cuda:0"))
+    assert precision.compute_dtype("bf16", "cuda") == th.bfloat16
+
+    for device in ("mps", "meta"):  # neither a CPU nor a CUDA GPU, whatever CUDA says
+        assert precision.bf16_unsupported_reason(device) == (
+            f"bf16 is supported here only on CPUs and CUDA GPUs, got device {device}"
+        )
+
+
+def test_bf16_on_cuda_is_refused_by_the_model_with_the_reason(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(th.cpu, "_is_amx_tile_supported", lambda: False)
+    monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda: False)
+    cpu_reason = (
+        "this CPU has neither AMX (lscpu flag amx_bf16) nor AVX512-BF16 (avx512_bf16), so bf16 "
+        "matmuls would be emulated and slower than fp32"
+    )
+    # the suite hides CUDA (tests/conftest.py), so SB3 puts device="cuda" on the CPU, as on a machine
+    # without a GPU: the refusal then names the CPU
+    with pytest.raises(ValueError) as refused:
+        make_model(precision="bf16", device="cuda")
+    assert (
+        str(refused.value)
+        == f"precision='bf16' needs native bf16 matmuls: {cpu_reason}; use precision='fp32'"
+    )
+
+    fake_cuda(monkeypatch, available=True, native_bf16=False)  # refused before anything goes to the GPU
+    with pytest.raises(ValueError) as refused:
+        make_model(precision="bf16", device="cuda")
+    assert str(refused.value) == (
+        "precision='bf16' needs native bf16 matmuls: the GPU Fake GPU has no native bf16 "
+        "(needs compute capability >= 8.0); use precision='fp32'"
+    )
+
+
 def test_fp32_default_computes_everything_in_fp32() -> None:
     model = make_model()
     assert model.precision == "fp32" and model.critic.q_networks.compute_dtype is None

@@ -187,7 +187,7 @@ def test_progress_follows_learn_or_the_external_driver() -> None:
         model.set_training_progress(-0.1)
 
 
-def test_progress_bar_eval_callback_and_vectorized_env(tmp_path: Path) -> None:
+def test_eval_callback_on_a_vectorized_env_with_the_progress_bar_on(tmp_path: Path) -> None:
     env = make_vec_env("Pendulum-v1", n_envs=2, seed=0)
     model = make_model(env=env, verbose=0)
     callback = EvalCallback(
@@ -261,26 +261,10 @@ def test_bad_input_gets_clear_errors() -> None:
     for noise in (-1.0, math.nan, True):
         with pytest.raises(ValueError, match=rf"init_noise must be a finite number >= 0, got {noise!r}"):
             make_model(policy_kwargs=dict(net_arch=[8], n_critics=2, init_noise=noise))
-    with pytest.raises(ValueError, match=r"uniform_warmup must be True or False, got 'no'"):
-        make_model(uniform_warmup="no")
-    with pytest.raises(
-        ValueError, match=r"qf_learning_rate must be a finite number >= 0, got -0.001 at the start"
-    ):
-        make_model(qf_learning_rate=-1e-3)
     with pytest.raises(
         ValueError, match=r"ent_coef_learning_rate must be a finite number >= 0, got -1.0 at the start"
     ):
         make_model(ent_coef_learning_rate=lambda progress_remaining: -progress_remaining)
-
-
-def test_twin_min_matches_sb3_sac_target_rule() -> None:
-    """K = 2 with ``min`` is SAC's clipped double-Q: the same target for the same critic values."""
-    model = make_model(aggregation="min", policy_kwargs=dict(net_arch=[8], n_critics=2))
-    sac = SAC("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(net_arch=[8]))
-    q = th.tensor([[0.3, -1.0], [0.1, 2.0]])
-    sb3_min = th.min(th.cat([q[0:1].T, q[1:2].T], dim=1), dim=1).values
-    th.testing.assert_close(model.aggregation(q, 0.0), sb3_min)
-    assert sac.critic.n_critics == model.critic.n_critics
 
 
 def test_policy_warmup_acts_with_the_policy_before_learning_starts() -> None:
@@ -306,8 +290,6 @@ def test_actor_learning_starts_delays_actor_and_temperature() -> None:
     assert not all(th.equal(a, b) for a, b in zip(critic_before, model.critic.parameters(), strict=True))
     model.learn(100, reset_num_timesteps=False)
     assert not all(th.equal(a, b) for a, b in zip(actor_before, model.actor.parameters(), strict=True))
-    with pytest.raises(ValueError, match="actor_learning_starts must be an integer >= 0, got -1"):
-        make_model(actor_learning_starts=-1)
 
 
 def test_q1_forward_is_the_first_critic_as_in_sb3() -> None:
@@ -322,16 +304,21 @@ def test_weights_copied_into_another_model_bring_their_critics_activations(tmp_p
     trained, fresh = make_model(seed=0), make_model(seed=1)
     trained.learn(64)
     assert fresh.policy.critic_activations != trained.policy.critic_activations  # drawn per model
-    fresh.set_parameters(trained.get_parameters())
     obs, actions = th.randn(7, 3), th.rand(7, 1) * 2 - 1
+    for critic in ("critic", "critic_target"):  # runs fresh's critics, caching their own activation runs
+        assert not th.allclose(getattr(fresh, critic)(obs, actions), getattr(trained, critic)(obs, actions))
+        assert getattr(fresh, critic).q_networks._plans  # the cache the copied activations must replace
+    fresh.set_parameters(trained.get_parameters())
     assert fresh.policy.critic_activations == trained.policy.critic_activations
     for critic in ("critic", "critic_target"):
-        th.testing.assert_close(getattr(fresh, critic)(obs, actions), getattr(trained, critic)(obs, actions))
+        expected = getattr(trained, critic)(obs, actions)
+        th.testing.assert_close(getattr(fresh, critic)(obs, actions), expected)
+        with th.no_grad():  # the in-place activation path reads the same cached runs
+            th.testing.assert_close(getattr(fresh, critic)(obs, actions), expected)
     assert fresh.policy_kwargs["critic_activations"] == trained.policy.critic_activations  # saved with it
     fresh.save(tmp_path / "fresh")
     reloaded = UACERSAC.load(tmp_path / "fresh")
     th.testing.assert_close(reloaded.critic(obs, actions), trained.critic(obs, actions))
-    fresh.learn(40)  # the ensemble's cached activation runs follow too
 
 
 def test_weights_saved_before_the_activations_were_still_load() -> None:
