@@ -25,7 +25,9 @@ def resolve(
     """
     if isinstance(value, base):
         if kwargs:
-            raise ValueError(f"{what}_kwargs {kwargs} given with a {what} instance {value!r}")
+            raise ValueError(
+                f"{what}_kwargs {kwargs} given with the {what} instance {value!r}, which has its own"
+            )
         return value
     if value not in registry:
         raise ValueError(f"unknown {what} {value!r}; allowed: {', '.join(sorted(registry))}")

@@ -458,6 +458,10 @@ class UACERSAC(SAC):
             )
         if "aggregation" in kwargs:
             kwargs.setdefault("aggregation_kwargs", None)
+            # refused here as the constructor refuses them (an instance with kwargs, a bad name)
+            make_aggregation(
+                kwargs["aggregation"], **check_kwargs("aggregation_kwargs", kwargs["aggregation_kwargs"])
+            )
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:

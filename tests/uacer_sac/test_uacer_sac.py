@@ -561,3 +561,15 @@ def test_load_with_the_policy_kwargs_a_user_gave_keeps_the_drawn_activations(
     assert loaded.policy.critic_activations == model.policy.critic_activations
     with pytest.raises(ValueError, match="The specified policy kwargs do not equal the stored policy kwargs"):
         UACERSAC.load(tmp_path / "model", policy_kwargs={**TINY, "n_critics": 4})
+
+
+def test_load_refuses_kwargs_with_an_aggregation_instance(tmp_path: Path) -> None:
+    """As the constructor does: an instance carries its own settings (they were ignored)."""
+    make_model().save(tmp_path / "model")
+    with pytest.raises(
+        ValueError,
+        match=r"^aggregation_kwargs \{'beta0': 0.5\} given with the aggregation instance Min\(\), which has its own$",
+    ):
+        UACERSAC.load(
+            tmp_path / "model", aggregation=make_aggregation("min"), aggregation_kwargs={"beta0": 0.5}
+        )
