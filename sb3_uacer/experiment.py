@@ -674,7 +674,7 @@ def train(
     options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)
     if "log_formats" in config:  # else the trainer's default (a resume: the run's own)
         options["log_formats"] = config["log_formats"]
-    with ExitStack() as held:  # the run's lock, once nothing is refused: a second train or sweep waits
+    with ExitStack() as held:  # the run's lock, once nothing is refused: a second train or sweep fails
         if resume:
             if not (checkpoint / "LATEST").is_file():
                 kept = (folder / "robustness.npz").is_file() or (folder / "protagonist.zip").is_file()
