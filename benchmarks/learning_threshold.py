@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import multiprocessing
-import platform
 import time
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+from throughput import cpu_model
 
 TESTS = Path(__file__).resolve().parent.parent / "tests" / "uacer_sac" / "test_learning.py"
 
@@ -40,13 +40,6 @@ def run(seed: int) -> tuple[int, float, float]:
     model = test.train(seed)
     seconds = time.perf_counter() - start
     return seed, test.evaluate(model), seconds
-
-
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
