@@ -36,6 +36,7 @@ from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback, St
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
 from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.files import publish, share_like_open, write_atomic
+from sb3_uacer.common.precision import PrecisionFallbackWarning
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
@@ -676,7 +677,15 @@ class AdversarialTrainer:
                     "the checkpoint has an adversary: pass env=<task> or adversary_env=<AdversaryView>"
                 )
             model_class: type[OffPolicyAlgorithm] = _import_class(class_path)
-            model = model_class.load(folder / f"{agent}.zip", env=agent_env, device=device)
+            with warnings.catch_warnings():  # a run goes on in the precision it ran in, or not at all
+                warnings.simplefilter("error", PrecisionFallbackWarning)
+                try:
+                    model = model_class.load(folder / f"{agent}.zip", env=agent_env, device=device)
+                except PrecisionFallbackWarning as fallback:
+                    raise ValueError(
+                        f"{folder}: the {agent} trained in bf16, and a resumed run keeps its precision, but "
+                        f"{fallback.reason}: resume it where bf16 runs natively"
+                    ) from None
             if state["replay_buffers"] and version == 1:
                 model.load_replay_buffer(folder / f"{agent}_replay_buffer.pkl")
             elif state["replay_buffers"]:

@@ -8,6 +8,8 @@ GPU with bf16 tensor cores). Elsewhere bf16 is emulated and slower than fp32, so
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch as th
 
 PRECISIONS: dict[str, th.dtype] = {"fp32": th.float32, "bf16": th.bfloat16}
@@ -38,6 +40,23 @@ def bf16_unsupported_reason(device: th.device | str = "cpu") -> str | None:
 def bf16_supported(device: th.device | str = "cpu") -> bool:
     """Whether ``device`` multiplies bf16 matrices natively (see ``bf16_unsupported_reason``)."""
     return bf16_unsupported_reason(device) is None
+
+
+class PrecisionFallbackWarning(UserWarning):
+    """A bf16 model loaded in fp32 where bf16 cannot run, for ``reason`` (a resumed run refuses it instead)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(
+            f"the model was trained with precision='bf16', which this machine cannot run ({reason}): "
+            "loaded with precision='fp32', the same weights (pass precision= to choose)"
+        )
+        self.reason = reason
+
+
+def bf16_fallback_reason(saved_precision: Any, device: th.device | str) -> str | None:
+    """Why a model saved with ``saved_precision`` cannot run it on ``device`` (a bf16 model where bf16
+    cannot run, which then loads in fp32), or None."""
+    return bf16_unsupported_reason(device) if saved_precision == "bf16" else None
 
 
 def check_precision(precision: str) -> None:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import io
+import json
 import math
 import pathlib
+import warnings
+import zipfile
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -14,20 +17,45 @@ from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import load_from_zip_file
+from stable_baselines3.common.save_util import load_from_zip_file, open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
-from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, get_device, polyak_update, update_learning_rate
 from stable_baselines3.sac import SAC
 
 from sb3_uacer.common.aggregation import QAggregation, make_aggregation
 from sb3_uacer.common.checks import check_bool, check_count, check_kwargs, check_schedule
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
-from sb3_uacer.common.precision import check_precision, compute_dtype
+from sb3_uacer.common.precision import (
+    PrecisionFallbackWarning,
+    bf16_fallback_reason,
+    check_precision,
+    compute_dtype,
+)
 from sb3_uacer.uacer_sac.policies import CnnPolicy, EnsembleCritic, MlpPolicy, MultiInputPolicy, UACERPolicy
 
 SelfUACERSAC = TypeVar("SelfUACERSAC", bound="UACERSAC")
 
 _STATS = ("actor_loss", "critic_loss", "q_mean", "q_target_std", "ent_coef")
+
+
+def _saved_precision(path: str | pathlib.Path | io.BufferedIOBase) -> Any:
+    """The ``precision`` a saved model holds (None if it has none): read from the zip's JSON data only."""
+    if isinstance(path, io.BufferedIOBase):
+        start = path.tell()
+        try:
+            return _zip_data_value(path, "precision")
+        finally:
+            path.seek(start)  # SB3 reads it next
+    with open_path(path, "r", verbose=0, suffix="zip") as file:
+        return _zip_data_value(file, "precision")
+
+
+def _zip_data_value(file: io.BufferedIOBase, key: str) -> Any:
+    try:
+        with zipfile.ZipFile(file) as archive:
+            return json.loads(archive.read("data")).get(key)
+    except (KeyError, ValueError, zipfile.BadZipFile):
+        return None
 
 
 class UACERSAC(SAC):
@@ -438,7 +466,14 @@ class UACERSAC(SAC):
         set them aside unused), and the saved kwargs belong to the saved aggregation, not a new one.
         ``policy_kwargs`` given without ``critic_activations`` get the saved ones (the critics' draw,
         which the model added to its ``policy_kwargs``; SB3 refuses any difference from the saved).
+        A model trained with ``precision="bf16"`` loads with ``"fp32"`` and a warning where the device
+        has no native bf16 (as SB3 loads a GPU's model on a CPU), unless ``precision`` is given.
         """
+        if "precision" not in kwargs:
+            reason = bf16_fallback_reason(_saved_precision(path), get_device(device))
+            if reason is not None:
+                warnings.warn(PrecisionFallbackWarning(reason), stacklevel=2)
+                kwargs["precision"] = "fp32"
         if "policy_kwargs" in kwargs and "critic_activations" not in (kwargs["policy_kwargs"] or {}):
             start = path.tell() if isinstance(path, io.BufferedIOBase) else 0
             data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=custom_objects)

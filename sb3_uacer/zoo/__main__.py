@@ -1,9 +1,10 @@
-"""Run the RL Baselines3 Zoo's own ``train`` or ``enjoy`` script with ``uacer_sac`` registered.
+"""Run the RL Baselines3 Zoo's own ``train``, ``enjoy`` or ``record_video`` script with ``uacer_sac`` registered.
 
 Every option after the script name is the zoo's (``python -m sb3_uacer.zoo train -h``), e.g.::
 
     python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1
     python -m sb3_uacer.zoo enjoy --algo uacer_sac --env Pendulum-v1 -f logs --no-render
+    python -m sb3_uacer.zoo record_video --algo uacer_sac --env Pendulum-v1 -f logs -n 200
 
 ``train --algo uacer_sac`` reads the shipped ``zoo_configs/uacer_sac.yml`` unless ``-conf`` names a
 config; ``-conf zoo_configs/...`` names a shipped config from any folder (``sb3_uacer.config_files``).
@@ -18,6 +19,7 @@ over dm_control's 1000 steps: ``train`` passes the config entry's ``env_kwargs``
 from __future__ import annotations
 
 import argparse
+import runpy
 import sys
 from collections.abc import Callable, Sequence
 
@@ -36,7 +38,14 @@ except ModuleNotFoundError as error:
 from sb3_uacer.zoo.registration import ALGO_NAME, register
 
 PROG = "python -m sb3_uacer.zoo"
-SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy}
+
+
+def record_video() -> None:
+    """The zoo's ``record_video`` script, which runs only as a program's main module."""
+    runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=False)
+
+
+SCRIPTS: dict[str, Callable[[], None]] = {"train": train, "enjoy": enjoy, "record_video": record_video}
 
 
 def _zoo_options(script: str, options: list[str]) -> list[str]:

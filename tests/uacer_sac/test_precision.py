@@ -1,5 +1,7 @@
 """precision='bf16': bf16 hidden-layer matmuls, everything reduced or compared in fp32, refused without hardware."""
 
+import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -332,3 +334,65 @@ def test_the_zoo_and_the_adversarial_cli_take_the_precision(tmp_path: Path) -> N
     assert status == 0
     final = tmp_path / "logs" / "Pendulum" / "rarl_uacer" / "seed_0" / "protagonist.zip"
     assert UACERSAC.load(final).precision == "bf16"
+
+
+def _saved_as_bf16(model: UACERSAC, path: Path) -> None:
+    """``model`` saved as a bf16 model is: the same zip with ``precision`` "bf16" in its data."""
+    model.save(path)
+    with zipfile.ZipFile(path) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(members["data"])
+    data["precision"] = "bf16"
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+
+
+@pytest.mark.parametrize("stream", [False, True])
+def test_a_bf16_model_loads_in_fp32_with_a_warning_where_bf16_cannot_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, stream: bool
+) -> None:
+    """As SB3 loads a GPU's model on a CPU: the zoo's enjoy, or a laptop, can replay a bf16 run."""
+    monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": "no bf16 here")
+    model = make_model()
+    _saved_as_bf16(model, tmp_path / "model.zip")
+    with pytest.warns(UserWarning, match=r"trained with precision='bf16', which this machine cannot run \(no bf16 "
+                      r"here\): loaded with precision='fp32', the same weights \(pass precision= to choose\)"):  # fmt: skip
+        if stream:
+            with (tmp_path / "model.zip").open("rb") as source:
+                loaded = UACERSAC.load(source)
+        else:
+            loaded = UACERSAC.load(tmp_path / "model")  # SB3's path without .zip
+    assert loaded.precision == "fp32"
+    for mine, theirs in zip(loaded.policy.parameters(), model.policy.parameters(), strict=True):
+        assert th.equal(mine, theirs)
+    with pytest.raises(ValueError, match=r"^precision='bf16' needs native bf16 matmuls: no bf16 here"):
+        UACERSAC.load(tmp_path / "model.zip", precision="bf16")  # asked for: refused as before
+
+
+def test_a_bf16_run_is_not_resumed_in_fp32(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A single model falls back to fp32 to be used; a run's resume keeps its precision or stops."""
+    monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": None)
+    agent = {"learning_starts": 15, "batch_size": 8, "precision": "bf16", "policy_kwargs": {"net_arch": [8]}}
+    settings = {
+        "method": "rarl",
+        "method_kwargs": {},
+        "algo": "uacer_sac",
+        "n_iterations": 1,
+        "episodes_per_agent": 1,
+        "adversary_first": True,
+        "env_kwargs": {"horizon": 20},
+        "protagonist": agent,
+        "adversary": agent,
+        "source": "test",
+    }
+    callbacks = [CheckpointEveryIterations(str(tmp_path))]
+    experiment.build_trainer(settings, "Pendulum", seed=3, device="cpu", callbacks=callbacks).learn()
+    monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": "no bf16 here")
+    with pytest.raises(
+        ValueError,
+        match=r"checkpoint-000001-\w+: the protagonist trained in bf16, and a resumed run keeps its precision, but "
+        r"no bf16 here: resume it where bf16 runs natively$",
+    ):
+        AdversarialTrainer.load(tmp_path, env=experiment.task_env("Pendulum", settings), device="cpu")

@@ -254,7 +254,7 @@ def test_options_before_the_script_name_the_command_to_type(capsys: pytest.Captu
         main(["--algo", "uacer_sac", "--env", "Pendulum-v1"])
     assert excinfo.value.code == 2
     assert (
-        "the zoo script comes first (train or enjoy): python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1"
+        "the zoo script comes first (train or enjoy or record_video): python -m sb3_uacer.zoo train --algo uacer_sac --env Pendulum-v1"
         in capsys.readouterr().err
     )
     with pytest.raises(SystemExit):
@@ -282,3 +282,13 @@ def test_the_entry_point_names_a_bad_malloc_choice(
         main(["train"])
     assert stopped.value.code == 2
     assert "error: SB3_UACER_MALLOC must be 'keep' or 'default', got 'off'" in capsys.readouterr().err
+
+
+def test_record_video_is_the_zoos_with_uacer_sac_registered(capsys: pytest.CaptureFixture[str]) -> None:
+    """rl_zoo3's record_video runs only as a main module; its --algo choices list uacer_sac."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["record_video", "-h"])
+    assert exit_.value.code == 0
+    usage = capsys.readouterr().out
+    assert usage.startswith("usage: python -m sb3_uacer.zoo record_video ")
+    assert "--output-folder" in usage and "uacer_sac" in usage
