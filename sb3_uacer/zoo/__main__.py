@@ -13,7 +13,8 @@ The options are the zoo's in any of its spellings (``--conf``, ``--conf-file=...
 The zoo (rl_zoo3 2.x) builds its evaluation env without a config's ``env_kwargs`` unless they are
 also given on the command line, so the dm_control entries (``max_episode_steps: 500``) would evaluate
 over dm_control's 1000 steps: ``train`` passes the config entry's ``env_kwargs`` as
-``--eval-env-kwargs`` unless ``--env-kwargs`` or ``--eval-env-kwargs`` is given.
+``--eval-env-kwargs`` (or those of ``-params env_kwargs:...``, which replace them) unless
+``--env-kwargs`` or ``--eval-env-kwargs`` is given.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from collections.abc import Callable, Sequence
 
 import yaml
 
+from sb3_uacer import experiment
 from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.config_files import find_config
@@ -63,6 +65,7 @@ def _zoo_options(script: str, options: list[str]) -> list[str]:
     parser.add_argument("-conf", "--conf-file", dest="conf_file")
     parser.add_argument("--env-kwargs", nargs="+")
     parser.add_argument("--eval-env-kwargs", nargs="+")
+    parser.add_argument("-params", "--hyperparams", dest="hyperparams", nargs="+")
     given, _ = parser.parse_known_args(options)
     options = list(options)
     conf = find_config(given.conf_file) if given.conf_file is not None else None
@@ -79,6 +82,13 @@ def _zoo_options(script: str, options: list[str]) -> list[str]:
         document = None
     entry = document.get(given.env or "CartPole-v1") if isinstance(document, dict) else None
     env_kwargs = entry.get("env_kwargs") if isinstance(entry, dict) else None
+    for item in given.hyperparams or ():  # -params env_kwargs:... replaces the config's, for training
+        key, _, value = item.partition(":")
+        if key == "env_kwargs":
+            try:
+                env_kwargs = experiment.zoo_kwargs("-params env_kwargs", value)
+            except experiment.ConfigError:  # the zoo's to read or refuse
+                env_kwargs = None
     if env_kwargs and given.env_kwargs is None and given.eval_env_kwargs is None:
         options += ["--eval-env-kwargs", *(f"{key}:{value!r}" for key, value in env_kwargs.items())]
     return options

@@ -227,6 +227,13 @@ def test_dm_control_runs_evaluate_over_the_configs_horizon() -> None:
     assert _zoo_options("train", options)[-2:] == ["--eval-env-kwargs", "max_episode_steps:500"]
     for given in (["--eval-env-kwargs", "max_episode_steps:100"], ["--env-kwargs", "max_episode_steps:100"]):
         assert "max_episode_steps:500" not in _zoo_options("train", [*options, *given])
+    # -params env_kwargs replace the config's for training: the evaluation follows them
+    for spelling in ("-params", "--hyperparams"):
+        given = [spelling, "learning_starts:10", "env_kwargs:dict(max_episode_steps=300)"]
+        assert _zoo_options("train", [*options, *given])[-2:] == [
+            "--eval-env-kwargs",
+            "max_episode_steps:300",
+        ]
 
 
 @pytest.mark.parametrize(
