@@ -253,15 +253,14 @@ class StopAfterTwo(IterationCallback):
         return iteration < 2
 
 
-@pytest.mark.usefixtures("bf16_cpu")
-def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> None:
-    """CPU bf16 matmuls (oneDNN's, or torch's emulation) are deterministic: a resumed run equals a straight one bit for bit."""
+def bf16_run(n_iterations: int) -> dict[str, Any]:
+    """The settings of a tiny RARL run on Pendulum with bf16 UACERSAC agents."""
     agent = {"learning_starts": 15, "batch_size": 8, "precision": "bf16", "policy_kwargs": {"net_arch": [8]}}
-    settings = {
+    return {
         "method": "rarl",
         "method_kwargs": {},
         "algo": "uacer_sac",
-        "n_iterations": 3,
+        "n_iterations": n_iterations,
         "episodes_per_agent": 1,
         "adversary_first": True,
         "env_kwargs": {"horizon": 20},
@@ -269,6 +268,12 @@ def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> Non
         "adversary": agent,
         "source": "test",
     }
+
+
+@pytest.mark.usefixtures("bf16_cpu")
+def test_adversarial_run_with_bf16_agents_resumes_exactly(tmp_path: Path) -> None:
+    """CPU bf16 matmuls (oneDNN's, or torch's emulation) are deterministic: a resumed run equals a straight one bit for bit."""
+    settings = bf16_run(n_iterations=3)
     straight = experiment.build_trainer(settings, "Pendulum", seed=3, device="cpu")
     straight.learn()
     callbacks = [CheckpointEveryIterations(str(tmp_path)), StopAfterTwo()]
@@ -374,19 +379,7 @@ def test_a_bf16_model_loads_in_fp32_with_a_warning_where_bf16_cannot_run(
 def test_a_bf16_run_is_not_resumed_in_fp32(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A single model falls back to fp32 to be used; a run's resume keeps its precision or stops."""
     monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": None)
-    agent = {"learning_starts": 15, "batch_size": 8, "precision": "bf16", "policy_kwargs": {"net_arch": [8]}}
-    settings = {
-        "method": "rarl",
-        "method_kwargs": {},
-        "algo": "uacer_sac",
-        "n_iterations": 1,
-        "episodes_per_agent": 1,
-        "adversary_first": True,
-        "env_kwargs": {"horizon": 20},
-        "protagonist": agent,
-        "adversary": agent,
-        "source": "test",
-    }
+    settings = bf16_run(n_iterations=1)
     callbacks = [CheckpointEveryIterations(str(tmp_path))]
     experiment.build_trainer(settings, "Pendulum", seed=3, device="cpu", callbacks=callbacks).learn()
     monkeypatch.setattr(precision, "bf16_unsupported_reason", lambda device="cpu": "no bf16 here")
