@@ -121,4 +121,4 @@ METHODS: dict[str, type[AdversarialMethod]] = {"rarl": RARL, "sac": PlainSAC}
 
 def make_method(method: str | AdversarialMethod, **kwargs: Any) -> AdversarialMethod:
     """Resolve a method name (with its keyword arguments) or pass an instance through."""
-    return resolve(method, AdversarialMethod, METHODS, "method", **kwargs)
+    return resolve(method, AdversarialMethod, METHODS, "method", "RARL()", **kwargs)

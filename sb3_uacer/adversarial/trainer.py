@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 
 from sb3_uacer.adversarial.callbacks import IterationCallback, PhaseCallback, StopRecorder
 from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, make_method
-from sb3_uacer.common.checks import check_bool, check_count
+from sb3_uacer.common.checks import check_bool, check_count, check_kwargs
 from sb3_uacer.common.files import publish, share_like_open, write_atomic
 from sb3_uacer.common.precision import PrecisionFallbackWarning
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
@@ -264,7 +264,7 @@ class AdversarialTrainer:
         deterministic_opponent = check_bool("deterministic_opponent", deterministic_opponent)
         if seed is not None:
             seed = check_count("seed", seed, minimum=0)
-        self.method = make_method(method, **(method_kwargs or {}))
+        self.method = make_method(method, **check_kwargs("method_kwargs", method_kwargs))
         if callbacks is None:
             callbacks = ()
         if callable(getattr(callbacks, "on_iteration_end", None)):  # one callback, not in a list

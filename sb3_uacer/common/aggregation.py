@@ -7,7 +7,6 @@ value V(s') (over the target critics) and for the actor loss (over the online cr
 
 from __future__ import annotations
 
-import inspect
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -152,33 +151,6 @@ AGGREGATIONS: dict[str, Any] = {
 """Names of the paper's aggregations, each a factory of keyword arguments (see the classes above)."""
 
 
-def _an_instance_of(cls: type[QAggregation]) -> str:
-    """How to write an instance of ``cls``: ``Min()``, or ``MeanStd(...)`` where arguments are required."""
-    if inspect.isabstract(cls):
-        return "Min()"
-    try:
-        parameters = inspect.signature(cls).parameters.values()
-    except (TypeError, ValueError):  # no signature to read
-        return f"{cls.__name__}(...)"
-    required = any(
-        p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in parameters
-    )
-    return f"{cls.__name__}({'...' if required else ''})"
-
-
 def make_aggregation(aggregation: str | QAggregation, **kwargs: Any) -> QAggregation:
-    """Resolve an aggregation name (with its keyword arguments) or pass an instance through.
-
-    Anything else is a TypeError naming what is allowed (a class says which instance to pass).
-    """
-    if isinstance(aggregation, type) and issubclass(aggregation, QAggregation):
-        raise TypeError(
-            f"aggregation must be a name (str) or a QAggregation instance, got the class {aggregation!r}: "
-            f"pass an instance, e.g. {_an_instance_of(aggregation)}"
-        )
-    if not isinstance(aggregation, str | QAggregation):
-        raise TypeError(
-            f"aggregation must be a name (str) or a QAggregation instance such as Min(), got {aggregation!r}; "
-            f"allowed names: {', '.join(sorted(AGGREGATIONS))}"
-        )
-    return resolve(aggregation, QAggregation, AGGREGATIONS, "aggregation", **kwargs)
+    """Resolve an aggregation name (with its keyword arguments) or pass an instance through."""
+    return resolve(aggregation, QAggregation, AGGREGATIONS, "aggregation", "Min()", **kwargs)

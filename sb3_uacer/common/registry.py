@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar, cast
 
@@ -15,14 +16,49 @@ def check_choice(what: str, value: Any, allowed: tuple[str, ...]) -> str:
     return value
 
 
+def _an_instance_of(cls: type, example: str) -> str:
+    """How to write an instance of ``cls``: ``example`` for an abstract class, ``X()``, or ``X(...)``
+    where arguments are required."""
+    if inspect.isabstract(cls):
+        return example
+    try:
+        parameters = inspect.signature(cls).parameters.values()
+    except (TypeError, ValueError):  # no signature to read
+        return f"{cls.__name__}(...)"
+    required = any(
+        p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in parameters
+    )
+    return f"{cls.__name__}({'...' if required else ''})"
+
+
 def resolve(
-    value: str | T, base: type[Any], registry: Mapping[str, Callable[..., T]], what: str, **kwargs: Any
+    value: str | T,
+    base: type[Any],
+    registry: Mapping[str, Callable[..., T]],
+    what: str,
+    example: str,
+    **kwargs: Any,
 ) -> T:
     """``value`` itself if it is a ``base`` instance, else ``registry[value](**kwargs)``.
 
+    Anything but a name or an instance is a TypeError naming what is allowed (a class says which
+    instance to pass).
+
     :param base: the class of ``T`` (``type[Any]``, not ``type[T]``: mypy takes no abstract class there)
     :param what: the argument's name in error messages (``"aggregation"`` names ``aggregation_kwargs``)
+    :param example: an instance of ``base`` as written in the messages, e.g. ``"Min()"``
     """
+    kind = f"{'an' if base.__name__[0] in 'AEIOU' else 'a'} {base.__name__} instance"
+    if isinstance(value, type) and issubclass(value, base):
+        raise TypeError(
+            f"{what} must be a name (str) or {kind}, got the class {value!r}: "
+            f"pass an instance, e.g. {_an_instance_of(value, example)}"
+        )
+    if not isinstance(value, str | base):
+        raise TypeError(
+            f"{what} must be a name (str) or {kind} such as {example}, got {value!r}; "
+            f"allowed names: {', '.join(sorted(registry))}"
+        )
     if isinstance(value, base):
         if kwargs:
             raise ValueError(

@@ -23,6 +23,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.adversarial import AdversarialMethod, CheckpointEveryIterations, IterationCallback, Phase
+from sb3_uacer.adversarial.methods import RARL
 from sb3_uacer.envs import AdversaryView, ProtagonistView
 from sb3_uacer.envs.registration import make_shared_env
 from sb3_uacer.envs.temperature import TemperatureEnv
@@ -675,3 +676,27 @@ def test_a_moved_run_resumes_into_its_new_folder(tmp_path: Path) -> None:
     assert not old.exists()
     assert (new / "checkpoint" / "LATEST").read_text().startswith("checkpoint-000002-")
     assert (new / "logs" / "protagonist" / "progress_resumed_1.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("method", "message"),
+    [
+        (["rarl"], r"^method must be a name \(str\) or an AdversarialMethod instance such as RARL\(\), got \['rarl'\]; "
+         r"allowed names: cat, mixedne-ld, qarl, rarl, sac$"),
+        (RARL, r"^method must be a name \(str\) or an AdversarialMethod instance, got the class <class "
+         r"'sb3_uacer.adversarial.methods.RARL'>: pass an instance, e.g. RARL\(\)$"),
+    ],
+)  # fmt: skip
+def test_a_method_that_is_neither_a_name_nor_an_instance_is_refused_by_name(
+    method: object, message: str
+) -> None:
+    with pytest.raises(TypeError, match=message):
+        trainer(n_iterations=1, method=method)
+
+
+def test_method_kwargs_that_are_no_mapping_are_refused_by_name() -> None:
+    with pytest.raises(
+        TypeError,
+        match=r"^method_kwargs must be a mapping \(dict\) of keyword arguments \(str keys\) or None, got \[0.5\]$",
+    ):
+        trainer(n_iterations=1, method="qarl", method_kwargs=[0.5])
