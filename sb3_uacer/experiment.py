@@ -49,7 +49,7 @@ from stable_baselines3 import SAC
 
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
-from sb3_uacer.adversarial.trainer import LATEST
+from sb3_uacer.adversarial.trainer import LATEST, latest_checkpoint
 from sb3_uacer.common.checks import is_integer, is_number
 from sb3_uacer.common.files import exclusive_lock, publish, write_atomic
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
@@ -635,11 +635,10 @@ def build_trainer(
 def _checkpoint_at(root: Path, iteration: int) -> Path | None:
     """The newest checkpoint folder in ``root`` if it holds ``iteration``'s models, else None."""
     try:
-        folder = root / (root / LATEST).read_text().strip()
-        saved = json.loads((folder / "trainer.json").read_text())["iteration"]
-    except (OSError, ValueError, KeyError, TypeError):
+        folder, state = latest_checkpoint(root)
+    except (OSError, ValueError):
         return None
-    return folder if saved == iteration else None
+    return folder if state.get("iteration") == iteration else None
 
 
 def _linked(source: Path, link: Path) -> bool:
@@ -676,7 +675,7 @@ def train(
         options["log_formats"] = config["log_formats"]
     with ExitStack() as held:  # the run's lock, once nothing is refused: a second train or sweep fails
         if resume:
-            if not (checkpoint / "LATEST").is_file():
+            if not (checkpoint / LATEST).is_file():
                 kept = (folder / "robustness.npz").is_file() or (folder / "protagonist.zip").is_file()
                 raise ConfigError(
                     f"--resume: no checkpoint in {checkpoint}"

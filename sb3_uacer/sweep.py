@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import json
 import multiprocessing
 import os
 import re
@@ -91,7 +90,7 @@ import yaml
 from tqdm import tqdm
 
 from sb3_uacer import experiment
-from sb3_uacer.adversarial.trainer import LATEST
+from sb3_uacer.adversarial.trainer import LATEST, latest_checkpoint
 from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.config_files import find_config
 from sb3_uacer.envs import TASKS
@@ -360,11 +359,10 @@ def plan(run: Run) -> tuple[Action, int]:
             return "skip", last
         return "resume", 0  # fails, naming the missing checkpoint; the results stay
     try:
-        state = json.loads((latest.parent / latest.read_text().strip() / "trainer.json").read_text())
+        checkpoint, state = latest_checkpoint(latest.parent)
         iteration, agents = int(state["iteration"]), list(state["models"])
     except (OSError, ValueError, KeyError, TypeError):
         return "resume", 0  # the resume fails and reports what is wrong; nothing is removed
-    checkpoint = latest.parent / latest.read_text().strip()
     if iteration >= run.n_iterations and all(
         (final := _zip_members(run.folder / f"{agent}.zip")) is not None
         and final == _zip_members(checkpoint / f"{agent}.zip")

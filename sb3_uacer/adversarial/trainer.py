@@ -163,6 +163,24 @@ def _path_mover(saved_in: str | None, root: Path) -> Callable[[Any], Any]:
     return move
 
 
+def latest_checkpoint(root: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
+    """The newest checkpoint folder in ``root`` (the one ``LATEST`` names) and its ``trainer.json``.
+
+    :raises FileNotFoundError: without a ``LATEST`` in ``root``
+    :raises ValueError: when the checkpoint's state cannot be read
+    """
+    root = Path(root)
+    latest = root / LATEST
+    if not latest.is_file():
+        raise FileNotFoundError(f"no checkpoint in {root}: {latest} does not exist")
+    folder = root / latest.read_text().strip()
+    try:
+        state = json.loads((folder / "trainer.json").read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{folder} is not a readable checkpoint: {error}") from None
+    return folder, state
+
+
 def _import_class(path: str) -> Any:
     """The object (a class) that ``path``, ``module:qualname``, names."""
     module, _, name = path.partition(":")
@@ -636,14 +654,7 @@ class AdversarialTrainer:
         checkpoints: load only checkpoints you trust.
         """
         root = Path(path)
-        latest = root / LATEST
-        if not latest.is_file():
-            raise FileNotFoundError(f"no checkpoint in {root}: {latest} does not exist")
-        folder = root / latest.read_text().strip()
-        try:
-            state = json.loads((folder / "trainer.json").read_text())
-        except (OSError, ValueError) as error:
-            raise ValueError(f"{folder} is not a readable checkpoint: {error}") from None
+        folder, state = latest_checkpoint(root)
         own = {
             key: state[key]
             for key in ("episodes_per_agent", "adversary_first", "deterministic_opponent", "seed")
