@@ -374,7 +374,9 @@ class UACERSAC(SAC):
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/beta", self.beta)
+        beta = self.beta
+        if not math.isnan(beta):  # min has none; a NaN would make the JSON logger's rows invalid JSON
+            self.logger.record("train/beta", beta)
         self.logger.record("train/progress", progress)
         self._record_train_stats()
 

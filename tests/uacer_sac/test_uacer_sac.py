@@ -86,7 +86,9 @@ def test_target_and_actor_loss_use_the_aggregate(aggregation: str, progress: flo
     assert logged["train/q_mean"] == pytest.approx(q.mean(), rel=1e-6)
     assert logged["train/q_target_std"] == pytest.approx(std, rel=1e-5)
     assert logged["train/ent_coef"] == pytest.approx(alpha)
-    if beta is not None:
+    if beta is None:
+        assert "train/beta" not in logged  # min has no beta: no NaN in the logs
+    else:
         assert logged["train/beta"] == pytest.approx(beta)
 
 
