@@ -7,10 +7,10 @@ takes gradient-descent steps on the protagonist's per-component policy **density
 (not its log; learning rate 3), two steps and then up to 25 more while some **component** still
 moves by more than 1e-3 (an infinity-norm test), and projects the total change ``a - a0`` onto
 the L2 ball of radius B **once, at the end**. The budget follows the reference ``mas_experiment.py``
-curriculum: 0 for the first 20% of the iterations, linear up to B* until 80%, then B*, where B* is
-the task's adversary force limit (``new_adv_max_force`` there; here the task's ``max_force``).
-It works in the normalised action space [-1, 1]^d in which SB3's SAC squashes its actions and
-stores them (the dm_control tasks' own action space).
+curriculum, its per-iteration table: 0 for the first 20% of the iterations, ``linspace(0, B*)`` over
+the next 60%, then B*, where B* is the task's adversary force limit (``new_adv_max_force`` there;
+here the task's ``max_force``). It works in the normalised action space [-1, 1]^d in which SB3's SAC
+squashes its actions and stores them (the dm_control tasks' own action space).
 
 The density is, by default (``density="reference"``), the reference's: the Gaussian
 ``N(mu_i, sigma_i)`` of the policy's *pre-squash* action (MushroomRL's ``SACPolicy.distribution``)
@@ -22,9 +22,13 @@ the density the policy samples from, the tanh-squashed Gaussian at ``a_i``.
 The mechanism is model-agnostic (SB3's ``SAC``, ``UACERSAC``, any SAC-style actor), since SB3
 samples the action before it steps the env: during the protagonist's training phases its env is
 wrapped in ``MASActionEnv``, which executes the perturbed action, and ``StoreExecutedAction``
-writes that action over the sampled one before SB3 stores the transition (the reference also
-stores the perturbed action). Outside those phases the env is the plain one again, so evaluation
-(``predict``) is never perturbed.
+writes that action over the sampled one before SB3 stores the transition. As in the reference
+(``mas_core.py`` adds the perturbation to the protagonist's action in place, so that its replay
+memory stores the sum), the stored action is the perturbed one **unclipped**: it may leave [-1, 1]
+by up to B. The env executes it clipped to the action bounds, which is what the simulator does with
+the reference's unclipped one (MuJoCo clamps the controls to their range, Pendulum clips its
+torque), and keeps out-of-range controls out of the control costs of Gymnasium's MuJoCo tasks.
+Outside those phases the env is the plain one again, so evaluation (``predict``) is never perturbed.
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_uacer.adversarial.methods import METHODS, Phase, PlainSAC
-from sb3_uacer.common.checks import check_count, is_number
+from sb3_uacer.common.checks import check_bool, check_count, is_number
 from sb3_uacer.common.registry import check_choice
 
 if TYPE_CHECKING:
@@ -61,8 +65,9 @@ class MASAdversary:
 
     Per row (rows are independent): ``a_1 = a_0 - lr grad p(a_0)``, ``a_2 = a_1 - lr grad p(a_1)``,
     then further steps while ``max_i |a_{j+1, i} - a_{j, i}| > tolerance`` and at most ``max_steps``
-    of them; the result is ``clip(a_0 + proj_B(a_last - a_0), -1, 1)``, ``proj_B`` the projection
-    onto the L2 ball of radius B. ``grad p`` is the gradient of the per-component densities
+    of them; the result is ``a_0 + proj_B(a_last - a_0)``, ``proj_B`` the projection onto the L2 ball
+    of radius B, not clipped to the action bounds (as the reference's; ``MASActionEnv`` clips what it
+    executes). ``grad p`` is the gradient of the per-component densities
     ``p_i(a_i | s)``, each with respect to its own component, as the reference's diagonal Jacobian.
 
     ``p_i`` (``density``):
@@ -73,10 +78,6 @@ class MASAdversary:
     - ``"squashed"``: the density the policy samples from, the tanh-squashed Gaussian
       ``N(atanh a_i; mu_i, sigma_i) / (1 - a_i^2)`` (evaluated within 1e-6 of +-1, where atanh
       diverges).
-
-    A deliberate difference from the reference, because the reference's choice is an accident of its
-    code, not part of MAS: the final action is clipped to the action bounds, which SB3's buffer
-    needs (the reference leaves the clipping to the simulator, which clips the controls itself).
 
     :param policy: the protagonist's SB3 policy (its ``actor`` gives the density; its device is used)
     :param learning_rate: gradient-descent step size on the action (reference 3)
@@ -102,7 +103,7 @@ class MASAdversary:
     def perturb(
         self, observation: np.ndarray, action: np.ndarray, radius: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The perturbed actions of a batch, and how many descent steps each took (2 to 2 + max_steps).
+        """The perturbed actions of a batch (unclipped), and how many descent steps each took (2 to 2 + max_steps).
 
         :param observation: the observations (a batch, as the policy takes them)
         :param action: the protagonist's actions there, normalised to [-1, 1], shape (batch, d)
@@ -122,7 +123,7 @@ class MASAdversary:
             if not active.any():
                 break
         change = _project_onto_ball(current - original, radius)
-        return np.clip(original + change, -1.0, 1.0), steps
+        return original + change, steps
 
     def _descent_step(self, observation: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """``a -> a - lr grad p(a)`` at ``observation``'s distribution, on float32 host arrays.
@@ -191,21 +192,26 @@ def _project_onto_ball(change: np.ndarray, radius: float) -> np.ndarray:
 
 
 class MASActionEnv(VecEnvWrapper):
-    """Executes the MAS-perturbed version of every action the learner sends.
+    """Executes the MAS-perturbed version of every action the learner sends, clipped to its bounds.
 
-    ``executed_actions`` (as sent to the env) and ``executed_buffer_actions`` (normalised, the
-    form SB3 stores) hold the last step's actions for ``StoreExecutedAction``; ``None`` while the
-    radius is 0 (the learner's actions are executed unchanged).
+    ``executed_actions`` (as sent to the env) and ``executed_buffer_actions`` (the perturbed action,
+    normalised, the form SB3 stores: unclipped unless ``clip_stored_actions``) hold the last step's
+    actions for ``StoreExecutedAction``; ``None`` while the radius is 0 (the learner's actions are
+    executed unchanged).
 
     :param venv: the learner's env
     :param adversary: the perturbation, built on the learner's policy
     :param radius: B, the L2 radius of the perturbation in the normalised action space
+    :param clip_stored_actions: store the executed (clipped) action instead of the perturbed one
     """
 
-    def __init__(self, venv: VecEnv, adversary: MASAdversary, radius: float) -> None:
+    def __init__(
+        self, venv: VecEnv, adversary: MASAdversary, radius: float, clip_stored_actions: bool = False
+    ) -> None:
         super().__init__(venv)
         self.adversary = adversary
         self.radius = radius
+        self.clip_stored_actions = clip_stored_actions
         self.executed_actions: np.ndarray | None = None
         self.executed_buffer_actions: np.ndarray | None = None
         self.n_perturbed = 0
@@ -226,8 +232,10 @@ class MASActionEnv(VecEnvWrapper):
             policy = self.adversary.policy
             sampled = policy.scale_action(actions)
             perturbed, steps = self.adversary.perturb(self._observation, sampled, self.radius)  # type: ignore[arg-type]  # SB3's VecEnvObs is wider than the observations its policies take (its evaluate_policy ignores the same)
-            actions = policy.unscale_action(perturbed)
-            self.executed_actions, self.executed_buffer_actions = actions, perturbed
+            executed = np.clip(perturbed, -1.0, 1.0)
+            actions = policy.unscale_action(executed)
+            self.executed_actions = actions
+            self.executed_buffer_actions = executed if self.clip_stored_actions else perturbed
             self.n_perturbed += len(steps)
             self.total_steps += int(steps.sum())
             self.total_change += float(np.linalg.norm(perturbed - sampled, axis=1).sum())
@@ -240,7 +248,7 @@ class MASActionEnv(VecEnvWrapper):
 
 
 class StoreExecutedAction(BaseCallback):
-    """Makes SB3 store (and later callbacks see) the action ``MASActionEnv`` executed, not the sampled one.
+    """Makes SB3 store the perturbed action (and later callbacks see the executed one), not the sampled one.
 
     SB3 calls the callbacks between ``env.step`` and storing the transition, with references to its
     ``actions`` and ``buffer_actions`` arrays in ``locals``: overwriting them in place is enough.
@@ -275,10 +283,13 @@ class CAT(PlainSAC):
     :param density: the density the MAS adversary descends: ``"reference"`` (the reference code's,
         the pre-squash Gaussian at the action) or ``"squashed"`` (the policy's own sampling density);
         see ``MASAdversary``
+    :param clip_stored_actions: ``False`` (as the reference): the replay buffer stores the perturbed
+        action as it is, up to B outside [-1, 1]; ``True``: clipped to [-1, 1], as executed (what
+        this package did before 2026-12-24)
     """
 
     name = "cat"
-    legacy_kwargs: ClassVar[dict[str, Any]] = {"density": "squashed"}
+    legacy_kwargs: ClassVar[dict[str, Any]] = {"density": "squashed", "clip_stored_actions": True}
 
     def __init__(
         self,
@@ -288,6 +299,7 @@ class CAT(PlainSAC):
         tolerance: float = 1e-3,
         curriculum: tuple[float, float] = (0.2, 0.8),
         density: str = "reference",
+        clip_stored_actions: bool = False,
     ) -> None:
         if radius is not None and not (is_number(radius) and 0 <= radius < math.inf):
             raise ValueError(
@@ -309,23 +321,28 @@ class CAT(PlainSAC):
         self.tolerance = float(tolerance)
         self.curriculum = (start, end)
         self.density = check_choice("density", density, DENSITIES)
+        self.clip_stored_actions = check_bool("clip_stored_actions", clip_stored_actions)
         self._adversary: MASAdversary | None = None
         self._full_radius: float | None = self.radius
 
     def radius_at(self, iteration: int, n_iterations: int) -> float:
-        """The radius of iteration ``iteration`` (1-based) of ``n_iterations``.
+        """The radius of iteration ``iteration`` (1-based) of ``n_iterations`` N: the reference's table.
 
-        ``B* (n / N - 0.2) / 0.6`` between 20% and 80%: the continuous form of the reference's
-        per-iteration table (zeros, ``linspace(0, B*, 0.6 N)``, then B*).
+        ``mas_experiment.py`` gives its 0-based iteration i the entry i of: ``int(start N)`` zeros,
+        ``linspace(0, B*, int(round(end - start, 2) N))``, then B* (for the paper's N = 200: 40
+        zeros, 120 steps from 0 to B*, 40 times B*; at N = 10: 0, 0, 0, 0.2 B*, ..., B*, B*, B*).
+        Iterations past the table (where the lengths round down) get B*.
         """
         assert self._full_radius is not None, "setup() resolves the default radius"
         start, end = self.curriculum
-        fraction = iteration / n_iterations
-        if fraction <= start:
+        index = iteration - 1
+        warmup = int(start * n_iterations)
+        ramp = int(round(end - start, 2) * n_iterations)
+        if index < warmup:
             return 0.0
-        if fraction >= end:
-            return self._full_radius
-        return self._full_radius * (fraction - start) / (end - start)
+        if index < warmup + ramp:
+            return float(np.linspace(0.0, self._full_radius, ramp)[index - warmup])
+        return self._full_radius
 
     def setup(self, trainer: AdversarialTrainer) -> None:
         model = trainer.protagonist
@@ -352,7 +369,7 @@ class CAT(PlainSAC):
         radius = self.radius_at(iteration, trainer.n_iterations)
         env = model.get_env()
         assert env is not None, "the trainer checked the protagonist's env"
-        model.set_env(MASActionEnv(env, self._adversary, radius), force_reset=False)
+        model.set_env(MASActionEnv(env, self._adversary, radius, self.clip_stored_actions), force_reset=False)
 
     def on_phase_end(
         self,
@@ -379,6 +396,7 @@ class CAT(PlainSAC):
             "tolerance": self.tolerance,
             "curriculum": list(self.curriculum),
             "density": self.density,
+            "clip_stored_actions": self.clip_stored_actions,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -389,6 +407,7 @@ class CAT(PlainSAC):
         start, end = state["curriculum"]
         self.curriculum = (start, end)
         self.density = check_choice("density", state.get("density", self.legacy_kwargs["density"]), DENSITIES)
+        self.clip_stored_actions = state.get("clip_stored_actions", self.legacy_kwargs["clip_stored_actions"])
 
 
 def _pair(curriculum: Any) -> tuple[float, float]:

@@ -78,15 +78,18 @@ def log_density(policy, observations: np.ndarray, actions: np.ndarray) -> np.nda
 @pytest.mark.parametrize("density", DENSITIES)
 @pytest.mark.parametrize("learning_rate", [3.0, 50.0])
 @pytest.mark.parametrize("radius", [0.01, 0.1, 0.5, 2.0, 4.0])
-def test_the_perturbation_never_leaves_the_l2_ball_nor_the_action_bounds(
+def test_the_perturbation_never_leaves_the_l2_ball_but_may_leave_the_action_bounds(
     policy, radius, learning_rate, density
 ) -> None:
+    """Unclipped, as the reference's (the env clips what it executes): the batch's corners leave [-1, 1]."""
     observations, actions = batch(256, seed=int(radius * 100))
     adversary = MASAdversary(policy, learning_rate, density=density)
     perturbed, steps = adversary.perturb(observations, actions, radius)
     change = np.linalg.norm(perturbed - actions, axis=1)
     assert (change <= radius * (1 + 1e-5) + 1e-6).all()
-    assert (np.abs(perturbed) <= 1.0).all()
+    assert (np.abs(perturbed) <= 1.0 + radius * (1 + 1e-5)).all()
+    if radius >= 0.1:
+        assert (np.abs(perturbed) > 1.0).any()
     assert ((steps >= 2) & (steps <= 27)).all()
 
 
@@ -122,7 +125,7 @@ def hand_mas(mean, std, action, lr, max_steps, tolerance, radius, density="refer
     norm = np.linalg.norm(change)
     if norm > radius:
         change = change / norm * radius
-    return np.clip(action + change, -1, 1), steps
+    return action + change, steps
 
 
 @pytest.mark.parametrize("density", DENSITIES)
@@ -269,10 +272,27 @@ def test_the_two_densities_perturb_a_saturated_policy_differently() -> None:
     np.testing.assert_allclose(squashed, np.stack(hand), atol=1e-5)
 
 
-def test_the_radius_follows_the_curriculum() -> None:
-    hand = [0.0, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.6, 0.6]  # 0.6 (n / 10 - 0.2) / 0.6 between 20% and 80%
-    assert [CAT(radius=0.6).radius_at(n, 10) for n in range(1, 11)] == pytest.approx(hand, abs=1e-12)
-    assert [CAT(radius=1.0, curriculum=(0.0, 0.5)).radius_at(n, 4) for n in range(1, 5)] == [0.5, 1, 1, 1]
+def reference_budgets(budget: float, n_iterations: int) -> list[float]:
+    """mas_experiment.py's table, built as it builds it: int(0.2 N) zeros, linspace(0, B*, int(0.6 N)), B*."""
+    zeros = [0.0] * int(0.2 * n_iterations)
+    ramp = np.linspace(0, budget, int(round(0.8 - 0.2, 2) * n_iterations)).tolist()
+    return zeros + ramp + [budget] * int(round(1 - 0.8, 2) * n_iterations)
+
+
+@pytest.mark.parametrize("n_iterations", [5, 10, 20, 200])
+def test_the_radius_follows_the_reference_curriculum_table(n_iterations: int) -> None:
+    """Iteration n (1-based) gets entry n - 1: at N = 200 the radius leaves 0 at iteration 42, not 41."""
+    table = reference_budgets(0.6, n_iterations)
+    assert len(table) == n_iterations
+    got = [CAT(radius=0.6).radius_at(n, n_iterations) for n in range(1, n_iterations + 1)]
+    assert got == table
+    if n_iterations == 10:
+        assert got == pytest.approx([0, 0, 0, 0.12, 0.24, 0.36, 0.48, 0.6, 0.6, 0.6], abs=1e-12)
+    if n_iterations == 200:
+        assert got[40] == 0.0 and got[41] == pytest.approx(0.6 / 119)  # iterations 41 and 42
+        assert got[158] < 0.6 and got[159:] == [0.6] * 41  # B* from iteration 160
+    # another curriculum: int(0 N) = 0 zeros, linspace(0, 1, 2), then 1
+    assert [CAT(radius=1.0, curriculum=(0.0, 0.5)).radius_at(n, 4) for n in range(1, 5)] == [0, 1, 1, 1]
 
 
 @pytest.mark.parametrize(
@@ -285,11 +305,11 @@ def test_the_radius_follows_the_curriculum() -> None:
     ],
 )
 def test_the_default_budget_is_the_tasks_force_limit(task_name: str, overrides: dict, budget: float) -> None:
-    """B* = the task's adversary force limit (reference mas_experiment.py), at n = 0, 0.2N, 0.5N, 0.8N, N."""
+    """B* = the task's adversary force limit (reference mas_experiment.py), at n = 0, 2, 5, 8, 10 of 10."""
     model = protagonist(env=ProtagonistView(task_name, **overrides))
     trainer = AdversarialTrainer(model, None, method="cat", n_iterations=10)
     trainer.method.setup(trainer)
-    hand = [0.0, 0.0, budget / 2, budget, budget]
+    hand = [0.0, 0.0, 0.4 * budget, budget, budget]  # the table: 0, 0, 0, 0.2 B*, ..., B*, B*, B*
     assert [trainer.method.radius_at(n, 10) for n in (0, 2, 5, 8, 10)] == pytest.approx(hand, abs=1e-12)
     explicit = AdversarialTrainer(model, None, method="cat", method_kwargs=dict(radius=0.25), n_iterations=10)
     explicit.method.setup(explicit)
@@ -321,7 +341,7 @@ class PlainEnvBetweenPhases(IterationCallback):
 def test_each_protagonist_phase_runs_at_its_iterations_radius_and_only_the_phases_are_perturbed() -> None:
     record, check = RecordRadius(), PlainEnvBetweenPhases()
     run(CAT(radius=0.3), n_iterations=5, protagonist_callback=record, callbacks=[check])
-    assert record.radii == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.3])  # n / N = 0.2, 0.4, ..., 1
+    assert record.radii == pytest.approx([0.0, 0.0, 0.15, 0.3, 0.3])  # 1 zero, linspace(0, 0.3, 3), 0.3
     assert check.checked == 5
 
 
@@ -354,24 +374,37 @@ class RecordActions(gym.Wrapper):
 
 
 @pytest.mark.parametrize("algo", [SAC, UACERSAC])
-def test_the_buffer_holds_the_executed_perturbed_action(algo: type) -> None:
+def test_the_buffer_holds_the_perturbed_action_and_the_env_executes_it_clipped(algo: type) -> None:
+    """As the reference (its replay memory stores the unclipped sum; its simulator clamps the control)."""
     radius = 0.5
     cat_env, sac_env = RecordActions(ProtagonistView(task)), RecordActions(ProtagonistView(task))
     cat = run(CAT(radius=radius, curriculum=(0.0, 0.0)), algo, n_iterations=2, env=cat_env).protagonist
     run("sac", algo, n_iterations=2, env=sac_env)
     executed = np.stack(cat_env.actions)
+    stored = cat.replay_buffer.actions[: len(executed), 0]
     assert len(executed) == cat.replay_buffer.size() == 2 * HORIZON
-    np.testing.assert_allclose(
-        cat.replay_buffer.actions[: len(executed), 0], executed / 2, atol=1e-6
-    )  # [-2, 2]
-    # warm-up actions are drawn from the action space alone, the same in both runs: CAT executed them perturbed
+    np.testing.assert_allclose(np.clip(stored, -1, 1), executed / 2, atol=1e-6)  # [-2, 2]
+    assert (np.abs(stored) > 1 + 1e-3).any() and (np.abs(executed) <= 2).all()
+    # warm-up actions are drawn from the action space alone, the same in both runs: CAT perturbed them
     sampled = np.stack(sac_env.actions)[:20] / 2
-    change = np.abs(executed[:20, 0] / 2 - sampled[:, 0])
+    change = np.abs(stored[:20] - sampled)
     assert ((change > 0) & (change <= radius + 1e-6)).all()
     # ... on the observations they were taken in (the warm-up protagonist is the untrained one)
     observations = cat.replay_buffer.observations[:20, 0]
     redone, _ = MASAdversary(protagonist(algo).policy).perturb(observations, sampled, radius)
-    np.testing.assert_allclose(cat.replay_buffer.actions[:20, 0], redone, atol=1e-5)
+    np.testing.assert_allclose(stored[:20], redone, atol=1e-5)
+    # clip_stored_actions=True stores what was executed (this package's rule before 2026-12-24)
+    clipped_env = RecordActions(ProtagonistView(task))
+    clipped = run(
+        CAT(radius=radius, curriculum=(0.0, 0.0), clip_stored_actions=True),
+        algo,
+        n_iterations=2,
+        env=clipped_env,
+    ).protagonist
+    np.testing.assert_allclose(
+        clipped.replay_buffer.actions[: 2 * HORIZON, 0], np.stack(clipped_env.actions) / 2, atol=1e-6
+    )
+    np.testing.assert_array_equal(np.stack(clipped_env.actions)[:20], executed[:20])
     env = cat.get_env()  # after training the protagonist acts alone
     env.reset()
     env.step(np.array([[1.5]], dtype=np.float32))
@@ -389,6 +422,14 @@ def test_the_density_is_part_of_the_method_state_and_reaches_the_adversary() -> 
     restored = CAT()
     restored.load_state_dict(older)
     assert restored.density == "squashed"  # what those runs descended
+    assert (
+        state["clip_stored_actions"] is False
+        and CAT(clip_stored_actions=True).state_dict()["clip_stored_actions"]
+    )
+    older = {key: value for key, value in state.items() if key != "clip_stored_actions"}
+    restored = CAT()
+    restored.load_state_dict(older)
+    assert restored.clip_stored_actions is True  # what those runs stored
     for density in DENSITIES:
         trainer = AdversarialTrainer(
             protagonist(), None, method="cat", method_kwargs=dict(density=density), n_iterations=2
@@ -398,13 +439,15 @@ def test_the_density_is_part_of_the_method_state_and_reaches_the_adversary() -> 
 
 
 @pytest.mark.parametrize("name", ["cat", "cat_uacer"])
-def test_the_shipped_configs_descend_the_reference_density(name: str) -> None:
+def test_the_shipped_configs_descend_the_reference_density_and_store_unclipped_actions(name: str) -> None:
     from sb3_uacer import experiment
 
     for task in ("WalkerRun", "Pendulum"):
         config = experiment.load_config(f"zoo_configs/adversarial/{name}.yml", task)
         assert config["method_kwargs"]["density"] == "reference"
-        assert CAT(**config["method_kwargs"]).density == "reference"
+        assert config["method_kwargs"]["clip_stored_actions"] is False
+        method = CAT(**config["method_kwargs"])
+        assert method.density == "reference" and method.clip_stored_actions is False
 
 
 def test_a_cat_run_resumes_exactly(tmp_path: Path) -> None:
@@ -454,6 +497,7 @@ def test_cat_is_registered_and_bad_arguments_are_reported() -> None:
         (dict(curriculum=0.5), r"curriculum must be \(start, end\), got 0.5"),
         (dict(density="tanh"), "density must be one of 'reference', 'squashed', got 'tanh'"),
         (dict(density=None), "density must be one of 'reference', 'squashed', got None"),
+        (dict(clip_stored_actions="no"), "clip_stored_actions must be True or False, got 'no'"),
     ]
     for kwargs, message in bad:
         with pytest.raises(ValueError, match=message):

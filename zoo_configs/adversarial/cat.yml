@@ -6,9 +6,11 @@
 # (AryamanReddi99/quantal-adversarial-rl: mas.py, mas_experiment.py): every executed action of the
 # protagonist is moved by gradient descent on its own per-component policy density (lr 3, two steps
 # and up to 25 more while some component moves by more than 1e-3), and the total change is projected
-# once onto the L2 ball of radius B; B is 0 for the first 20% of iterations, then linear to B* until
-# 80%, where B* is the task's adversary force limit (the reference's new_adv_max_force: cartpole
-# 0.005, walker, hopper and cheetah 1.0; override with method_kwargs.radius).
+# once onto the L2 ball of radius B; B follows the reference's table: 0 for the first 20% of the
+# iterations, linspace(0, B*) over the next 60%, then B*, where B* is the task's adversary force limit
+# (the reference's new_adv_max_force: cartpole 0.005, walker, hopper and cheetah 1.0; override with
+# method_kwargs.radius). As the reference, the replay buffer stores the perturbed action unclipped
+# (clip_stored_actions: false; it may leave [-1, 1] by up to B), and the env executes it clipped.
 # The density is the reference's (density: reference): the Gaussian of the pre-squash action,
 # N(mu, sigma), evaluated at the executed action in [-1, 1]; density: squashed descends the policy's
 # own tanh-squashed sampling density instead.
@@ -49,7 +51,7 @@ pendulum_agent: &pendulum_agent
 
 CartpoleSwingupSparse:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -60,7 +62,7 @@ CartpoleSwingupSparse:
 # [choice] the dense swing-up (a task of this package) for small budgets: as cartpole
 CartpoleSwingup:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -70,7 +72,7 @@ CartpoleSwingup:
 
 WalkerRun:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -80,7 +82,7 @@ WalkerRun:
 
 HopperHop:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -90,7 +92,7 @@ HopperHop:
 
 CheetahRun:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 200
   episodes_per_agent: 5
@@ -100,7 +102,7 @@ CheetahRun:
 
 Pendulum:
   method: cat
-  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference}
+  method_kwargs: {curriculum: [0.2, 0.8], learning_rate: 3.0, max_steps: 25, tolerance: 0.001, density: reference, clip_stored_actions: false}
   algo: uacer_sac
   n_iterations: 20
   episodes_per_agent: 1
