@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_uacer.common.vec_normalize import normalized_observation
 from sb3_uacer.envs.core import AdversarialEnv
 from sb3_uacer.envs.registration import make_shared_env
 
@@ -36,14 +37,16 @@ Opponent = Predictor | Policy
 
 
 class _PredictorPolicy:
-    """Adapts an SB3 model to an observation -> action callable."""
+    """Adapts an SB3 model to an observation -> action callable (normalised as it learned, under VecNormalize)."""
 
     def __init__(self, model: Predictor, deterministic: bool) -> None:
         self.model = model
         self.deterministic = deterministic
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        return self.model.predict(observation, deterministic=self.deterministic)[0]
+        return self.model.predict(
+            normalized_observation(self.model, observation), deterministic=self.deterministic
+        )[0]
 
 
 class _ConstantPolicy:

@@ -27,10 +27,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.files import write_atomic
 from sb3_uacer.common.registry import check_choice
+from sb3_uacer.common.seeding import forked_torch_rng
+from sb3_uacer.common.vec_normalize import normalized_observation
 from sb3_uacer.envs import ProtagonistView, RobustnessGrid, perturb, robustness_grid
 from sb3_uacer.envs.perturbation import check_protocol
 
@@ -64,22 +67,15 @@ def sweep_seed(seed: int, episode_seeds: str, when: int) -> int:
     return int(np.random.SeedSequence([seed, when, _SWEEP_STREAM]).generate_state(1)[0] >> 1)
 
 
-def _forked_rng(device: torch.device) -> contextlib.AbstractContextManager[None]:
-    """Fork torch's RNG (CPU and the model's device): a sweep neither reads nor moves training's stream."""
-    if device.type == "cpu":
-        return torch.random.fork_rng(devices=[])
-    module = torch.get_device_module(device.type)
-    index = device.index if device.index is not None else module.current_device()
-    return torch.random.fork_rng(devices=[index], device_type=device.type)
-
-
 def _check_spaces(env: gym.Env, model: Model) -> None:
     try:
         check_for_correct_spaces(env, model.observation_space, model.action_space)
     except ValueError as error:
         raise ValueError(
-            f"the robustness eval env does not match the protagonist: {error}. Wrap the eval env the way the "
-            "protagonist's training env is wrapped (e.g. QARL's appended temperature, set to 0)"
+            f"the robustness eval env does not match the protagonist (first the model's space, then the eval "
+            f"env's): {error}. Wrap the eval env the way the protagonist's training env is wrapped, with "
+            "Gymnasium wrappers (e.g. QARL's appended temperature, set to 0); of SB3's VecEnv wrappers only "
+            "VecNormalize is applied (its statistics, from the model), others such as VecFrameStack are not"
         ) from error
 
 
@@ -88,7 +84,7 @@ def _episode_return(model: Model, env: gym.Env, seed: int, deterministic: bool) 
     observation, _ = env.reset(seed=seed)
     total, done = 0.0, False
     while not done:
-        action, _ = model.predict(observation, deterministic=deterministic)
+        action, _ = model.predict(normalized_observation(model, observation), deterministic=deterministic)
         observation, reward, terminated, truncated, _ = env.step(action)
         total += float(reward)
         done = terminated or truncated
@@ -114,7 +110,8 @@ def _lockstep_returns(
     totals = [0.0] * len(envs)
     running = list(range(len(envs)))
     while running:
-        actions, _ = model.predict(_stack([observations[i] for i in running]), deterministic=deterministic)
+        batch = normalized_observation(model, _stack([observations[i] for i in running]))
+        actions, _ = model.predict(batch, deterministic=deterministic)
         still_running = []
         for i, action in zip(running, actions, strict=True):
             observations[i], reward, terminated, truncated, _ = envs[i].step(action)
@@ -131,7 +128,7 @@ NO_ADVERSARY = "the robustness eval env must have no adversary (a ProtagonistVie
 def evaluate_robustness(
     model: Model,
     env: gym.Env | Sequence[gym.Env],
-    grid: RobustnessGrid,
+    grid: RobustnessGrid | str | None = None,
     n_eval_episodes: int = 1,
     deterministic: bool = False,
     seed: int = 0,
@@ -143,7 +140,8 @@ def evaluate_robustness(
     nominal physics after each point, also when an episode raises). Episode ``e`` at row-major point
     ``p`` is seeded with :func:`episode_seed`, in the env's reset and in torch (for a stochastic policy)
     inside a forked torch RNG. ``model.predict`` acts, so an algorithm whose ``predict`` acts differently
-    in evaluation (e.g. SAC MixedNE-LD with delta = 0) is evaluated that way.
+    in evaluation (e.g. SAC MixedNE-LD with delta = 0) is evaluated that way; a model trained under
+    SB3's ``VecNormalize`` acts on observations normalised with its statistics (read, not updated).
 
     Given several copies of the env, the episodes (in the order above) run ``len(env)`` at a time in
     lockstep, each copy perturbed to its own episode's point, with one batched ``predict`` per step:
@@ -154,25 +152,44 @@ def evaluate_robustness(
 
     :param env: the protagonist's task with no adversary (e.g. ``ProtagonistView(task)``), with the
         protagonist's observation and action spaces, or a sequence of copies of it (e.g. ``copy.deepcopy``).
+    :param grid: a :class:`~sb3_uacer.envs.RobustnessGrid`, a task name for its
+        :func:`~sb3_uacer.envs.robustness_grid`, or None for the grid of the env's task
     :param protocol: how each point is written (:func:`~sb3_uacer.envs.perturb`): ``"physical"``
         (MuJoCo's derived constants recomputed) or ``"reference"`` (the entries alone, as the papers' code)
     """
     check_protocol(protocol)
     n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes)
+    deterministic = check_bool("deterministic", deterministic)
+    seed = check_count("seed", seed, minimum=0)
+    if isinstance(env, VecEnv):
+        raise TypeError(
+            f"env must be a Gymnasium env (e.g. ProtagonistView(task)) or a sequence of copies of it, got a "
+            f"{type(env).__name__}: the sweep perturbs and steps each env itself (a model's VecNormalize "
+            "statistics are applied from the model)"
+        )
     envs = [env] if isinstance(env, gym.Env) else list(env)
     if not envs:
         raise ValueError("evaluate_robustness needs at least one env, got an empty sequence")
     for each in envs:
+        if not isinstance(each, gym.Env):
+            raise TypeError(f"env must be a Gymnasium env or a sequence of them, got a {type(each).__name__}")
         _check_spaces(each, model)
         if getattr(each.unwrapped, "has_opponent", False):
             raise ValueError(NO_ADVERSARY)
+    if not isinstance(grid, RobustnessGrid):
+        task_name = getattr(getattr(envs[0].unwrapped, "shared_env", None), "task_name", None)
+        if grid is None and task_name is None:
+            raise ValueError(
+                "grid=None takes the env's task's grid, but the env is not a task's view: pass a grid"
+            )
+        grid = _resolve_grid(grid, task_name or "")
     episodes = [
         (values, episode_seed(seed, point, episode, n_eval_episodes))
         for point, (_, values) in enumerate(grid.points())
         for episode in range(n_eval_episodes)
     ]
     returns = np.empty(len(episodes), dtype=np.float64)
-    with _forked_rng(model.device):
+    with forked_torch_rng(model.device):
         for start in range(0, len(episodes), len(envs)):
             batch = episodes[start : start + len(envs)]
             batch_envs, seeds = envs[: len(batch)], [seed_here for _, seed_here in batch]
@@ -272,7 +289,13 @@ class RobustnessRecord:
 
     def before_iteration(self, iteration: int) -> RobustnessRecord:
         """The record without the evaluations of iteration ``iteration`` or later (-1 entries stay)."""
-        keep = self.iterations < iteration
+        return self._kept(self.iterations < iteration)
+
+    def up_to_timestep(self, timesteps: int) -> RobustnessRecord:
+        """The record without the evaluations made after ``timesteps``."""
+        return self._kept(self.timesteps <= timesteps)
+
+    def _kept(self, keep: np.ndarray) -> RobustnessRecord:
         return replace(
             self,
             iterations=self.iterations[keep],
@@ -396,13 +419,17 @@ class RobustnessEvalCallback(EventCallback):
     ``record`` (a :class:`RobustnessRecord`), ``last_grid``, ``last_mean_reward`` and ``best_mean_reward``
     (so SB3's ``StopTrainingOnNoModelImprovement`` works as ``callback_after_eval``), and rewrites the
     record file. A record file that already exists is continued (a resumed run), if it used the same
-    protocol; in trainer mode, evaluations of the iteration being evaluated or later iterations (made
-    after the checkpoint a crashed run resumed from) are dropped first, so each iteration appears once.
+    protocol; a new run (an SB3 ``learn()`` from timestep 0, a trainer at iteration 0) is refused on a
+    record with evaluations, which it would mix with its own. Evaluations made after the point a
+    crashed run resumed from are dropped first, so each appears once: in trainer mode those of the
+    iteration being evaluated or later, in SB3 mode those after the loaded model's ``num_timesteps``.
 
     :param eval_env: the protagonist's task with the adversary off: a
         :class:`~sb3_uacer.envs.ProtagonistView` without opponent, possibly wrapped (it needs the
-        protagonist's observation space), or a task name, made into ``ProtagonistView(task)``.
-        It is reused for every point and every evaluation.
+        protagonist's observation space), or a task name (or its view's id), made into
+        ``ProtagonistView(task)``. It is reused for every point and every evaluation, so it must not be
+        the training env. A model trained under ``VecNormalize`` acts on observations normalised with
+        its statistics (read, not updated).
     :param grid: the two parameters to sweep: a :class:`~sb3_uacer.envs.RobustnessGrid` of any physics
         parameter names the env knows, a task name for its :func:`~sb3_uacer.envs.robustness_grid`, or
         None for the grid of the eval env's task.
@@ -443,12 +470,14 @@ class RobustnessEvalCallback(EventCallback):
         verbose: int = 0,
         episode_seeds: str = "fixed",
     ) -> None:
-        super().__init__(callback_after_eval, verbose=verbose)
+        super().__init__(callback_after_eval, verbose=check_count("verbose", verbose, minimum=0))
         n_eval_episodes = check_count("n_eval_episodes", n_eval_episodes)
         eval_freq = check_count("eval_freq", eval_freq)
         every_iterations = check_count("every_iterations", every_iterations)
         n_envs = check_count("n_envs", n_envs)
-        self.eval_env = ProtagonistView(eval_env) if isinstance(eval_env, str) else eval_env
+        if isinstance(eval_env, str):  # a task name, its shared env's id or its protagonist view's id
+            eval_env = ProtagonistView(eval_env.removesuffix("-Protagonist-v0"))
+        self.eval_env = eval_env
         view = self.eval_env.unwrapped
         if not isinstance(view, ProtagonistView):
             raise TypeError(
@@ -456,6 +485,7 @@ class RobustnessEvalCallback(EventCallback):
             )
         if view.has_opponent:
             raise ValueError(NO_ADVERSARY)
+        self._view = view
         self.grid = _resolve_grid(grid, view.shared_env.task_name)
         for name, values in (
             (self.grid.rows, self.grid.row_values),
@@ -485,8 +515,7 @@ class RobustnessEvalCallback(EventCallback):
         )
         if self.record_path is not None and self.record_path.exists():
             self.record = self._resumed_record(self.record_path)
-        self.last_mean_reward = float(self.record.robustness[-1]) if len(self.record) else -np.inf
-        self.best_mean_reward = float(self.record.robustness.max()) if len(self.record) else -np.inf
+        self._set_rewards_from_record()
         self._last_iteration: int | None = None
         self._evaluated_iteration: int | None = None
 
@@ -501,6 +530,10 @@ class RobustnessEvalCallback(EventCallback):
             )
         return record
 
+    def _set_rewards_from_record(self) -> None:
+        self.last_mean_reward = float(self.record.robustness[-1]) if len(self.record) else -np.inf
+        self.best_mean_reward = float(self.record.robustness.max()) if len(self.record) else -np.inf
+
     @property
     def last_grid(self) -> np.ndarray | None:
         """The mean return per grid point of the latest evaluation (rows x columns), None before the first."""
@@ -508,6 +541,38 @@ class RobustnessEvalCallback(EventCallback):
 
     def _init_callback(self) -> None:
         _check_spaces(self.eval_env, self.model)
+        training_env = self.model.get_env()
+        while isinstance(training_env, VecEnvWrapper):
+            training_env = training_env.venv
+        if isinstance(training_env, DummyVecEnv) and any(
+            getattr(env.unwrapped, "shared_env", None) is self._view.shared_env for env in training_env.envs
+        ):
+            raise ValueError(
+                "eval_env is the model's training env: the sweeps would reset and end its training episodes; "
+                "pass a separate ProtagonistView (e.g. ProtagonistView(task))"
+            )
+
+    def _on_training_start(self) -> None:
+        """SB3 mode: refuse to mix a new run into a record, and drop what a resumed run will redo."""
+        if not len(self.record):
+            return
+        if self.model.num_timesteps == 0 and self.record_path is not None:
+            raise FileExistsError(
+                f"{self.record_path} holds {len(self.record)} evaluations of another run, which a new run "
+                "would mix with its own: pass another record_path, or resume that run's model with "
+                "learn(reset_num_timesteps=False)"
+            )
+        later = self.record.timesteps > self.model.num_timesteps
+        if later.any():
+            warnings.warn(
+                f"the robustness record has {int(later.sum())} evaluations after timestep "
+                f"{self.model.num_timesteps}, made before the model resumed from that point; they are dropped",
+                stacklevel=2,
+            )
+            self.record = self.record.up_to_timestep(self.model.num_timesteps)
+            if self.record_path is not None:
+                self.record.save(self.record_path)
+            self._set_rewards_from_record()
 
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq == 0:

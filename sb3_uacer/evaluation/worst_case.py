@@ -31,13 +31,17 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import TransformObservation
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.adversarial.callbacks import PhaseCallback
 from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.seeding import seeded_global_rngs
+from sb3_uacer.common.vec_normalize import normalized_observation
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, ProtagonistView
 from sb3_uacer.uacer_sac import UACERSAC
 
@@ -132,12 +136,36 @@ def evaluate_against(
     """The protagonist's return against ``adversary`` (``None``: no force) on a fresh view of ``task``.
 
     ``deterministic`` applies to both: the protagonist and the adversary act with their means, or sample.
+    ``seed`` seeds the episodes' resets and the global RNGs the sampled actions draw from (restored
+    afterwards, so the result does not depend on what the caller drew before); ``None``: unseeded.
+    A model trained under SB3's ``VecNormalize`` acts on observations normalised with its statistics.
     """
+    with seeded_global_rngs(seed, protagonist.device):
+        return _returns_against(
+            protagonist, task, adversary, n_episodes, deterministic, seed, **task_overrides
+        )
+
+
+def _returns_against(
+    protagonist: OffPolicyAlgorithm,
+    task: Task,
+    adversary: OffPolicyAlgorithm | None,
+    n_episodes: int,
+    deterministic: bool,
+    seed: int | None,
+    **task_overrides: Any,
+) -> EvaluationResult:
+    """``evaluate_against``'s episodes, drawing from the global RNGs as they are."""
     n_episodes = check_count("n_episodes", n_episodes)
-    env = Monitor(ProtagonistView(task, opponent=adversary, deterministic=deterministic, **task_overrides))
+    view = ProtagonistView(task, opponent=adversary, deterministic=deterministic, **task_overrides)
+    env: gym.Env = Monitor(view)
     if env.observation_space != protagonist.observation_space:
         raise ValueError(
             f"the protagonist observes {protagonist.observation_space}, the task {env.observation_space}"
+        )
+    if protagonist.get_vec_normalize_env() is not None:
+        env = TransformObservation(
+            env, lambda observation: normalized_observation(protagonist, observation), env.observation_space
         )
     env.reset(seed=seed)
     returns, _ = evaluate_policy(
@@ -160,11 +188,15 @@ def train_worst_case_adversary(
 
     The protagonist is only asked for actions (sampled, unless ``deterministic_protagonist``): its
     parameters, buffer and counters are untouched. ``make_adversary=None``: ``default_adversary``.
+    ``seed`` seeds the default attacker, or one that ``make_adversary`` built without a seed (SB3's
+    ``set_random_seed``: the global RNGs, its action space and its env).
     """
     n_iterations = check_count("n_iterations (M)", n_iterations)
     episodes_per_iteration = check_count("episodes_per_iteration", episodes_per_iteration)
     env = AdversaryView(task, opponent=protagonist, deterministic=deterministic_protagonist, **task_overrides)
     adversary = make_adversary(env) if make_adversary is not None else default_adversary(env, seed)
+    if seed is not None and adversary.seed is None:
+        adversary.set_random_seed(seed)
     n_episodes = n_iterations * episodes_per_iteration
     adversary.learn(
         total_timesteps=n_episodes * env.shared_env.horizon + 1,
@@ -191,6 +223,10 @@ def worst_case_evaluation(
 
     :param make_adversary: the attacker's factory; ``None``: ``default_adversary`` (seeded with
         ``seed + ADVERSARY_SEED_OFFSET``, on ``device``)
+    :param seed: seeds the evaluation episodes' resets and, with ``seed + ADVERSARY_SEED_OFFSET``, the
+        global RNGs for the attacker's training and the evaluation (as SB3 seeds the default attacker,
+        so that one given by ``make_adversary`` without a seed is reproducible too); the caller's RNGs
+        are restored afterwards. ``None``: unseeded
     :param deterministic: evaluate with both policies' means; default: sample, as the reference
     :param attacker: ``(class path, settings)`` of a ``make_adversary`` attacker, for the recorded
         protocol; ``None``: the default attacker's, or the class of what ``make_adversary`` made
@@ -206,24 +242,19 @@ def worst_case_evaluation(
             return default_adversary(env, adversary_seed, device)
 
         attacker = attacker or (_class_path(UACERSAC), PAPER_ADVERSARY)
-    adversary = train_worst_case_adversary(
-        protagonist,
-        task,
-        n_iterations,
-        episodes_per_iteration,
-        make_adversary=make_adversary,
-        seed=adversary_seed,
-        **task_overrides,
-    )
-    result = evaluate_against(
-        protagonist,
-        task,
-        adversary,
-        n_episodes=n_eval_episodes,
-        deterministic=deterministic,
-        seed=seed,
-        **task_overrides,
-    )
+    with seeded_global_rngs(adversary_seed, protagonist.device):
+        adversary = train_worst_case_adversary(
+            protagonist,
+            task,
+            n_iterations,
+            episodes_per_iteration,
+            make_adversary=make_adversary,
+            seed=adversary_seed,
+            **task_overrides,
+        )
+        result = _returns_against(
+            protagonist, task, adversary, n_eval_episodes, deterministic, seed, **task_overrides
+        )
     name, settings = attacker or (_class_path(adversary), {})
     protocol = WorstCaseProtocol(
         name,
