@@ -235,3 +235,21 @@ def test_mujoco_arrow_follows_the_force_axes(opengl):
     along_y = renderer.frame(observation, np.array([0.0, env.max_force, 0.0]), "")
     renderer.close()
     assert not np.array_equal(along_x, along_y)
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_an_interrupted_video_leaves_the_previous_one_whole(tmp_path, suffix: str) -> None:
+    """ffmpeg's -y truncated the old file at once; a kill left a few bytes nothing could play."""
+    frames = [np.full((16, 16, 3), value, dtype=np.uint8) for value in (0, 80, 160)]
+    path, _ = rendering.write_video(frames, tmp_path / f"v{suffix}", fps=10)
+    before = path.read_bytes()
+
+    def interrupted():
+        yield frames[0]
+        yield frames[1]
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        rendering.write_video(interrupted(), path, fps=10)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no partial file left

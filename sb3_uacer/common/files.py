@@ -14,6 +14,7 @@ import errno
 import os
 import tempfile
 import warnings
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -127,3 +128,15 @@ def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
             del _HELD[key]
     finally:
         os.close(descriptor)
+
+
+def zip_members(path: str | os.PathLike[str]) -> list[tuple[str, int, int]] | None:
+    """The members of a zip file (name, CRC-32, size) from its central directory; None if unreadable.
+
+    What identifies a saved model's content without reading it: a copy keeps them, a new save changes them.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return sorted((info.filename, info.CRC, info.file_size) for info in archive.infolist())
+    except (OSError, zipfile.BadZipFile):
+        return None

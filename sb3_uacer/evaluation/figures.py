@@ -8,6 +8,7 @@ and open figures alone. Every function returns its Figure and, given a path stem
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sb3_uacer.common.files import write_atomic
 from sb3_uacer.common.optional import missing_extra
 from sb3_uacer.envs import RobustnessGrid
 from sb3_uacer.evaluation.metrics import confidence_band
@@ -29,12 +31,15 @@ _PANEL_INCHES = 3.2
 
 
 def save_figure(figure: Figure, stem: str | os.PathLike[str]) -> list[Path]:
-    """Write ``figure`` as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``; return both paths."""
+    """Write ``figure`` as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``, each whole or not at all (a kill
+    leaves the previous file); return both paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_name(f"{stem.name}.png"), stem.with_name(f"{stem.name}.pdf")]
     for path in paths:
-        figure.savefig(path, dpi=150)
+        image = io.BytesIO()
+        figure.savefig(image, format=path.suffix[1:], dpi=150)
+        write_atomic(path, image.getvalue())
     return paths
 
 

@@ -9,7 +9,10 @@ The run folder convention (what the training CLI writes, and :func:`report` read
             robustness.npz    the RobustnessEvalCallback record (curves, heat maps, stability, K analysis)
             worst_case.json   optional, from the worst-case evaluation:
                               {"mean_return": float, "std_return": float, "n_episodes": int,
-                               "protocol": {...}}  (``WorstCaseProtocol``; absent in older files)
+                               "protocol": {...}, "protagonist_zip_members": [...]}  (``WorstCaseProtocol``,
+                              and the members of the protagonist.zip it attacked: a result of an
+                              earlier protagonist.zip than the folder's is left out; both absent in
+                              older files)
             config.json       optional: {"method": str, "task": str, "seed": int, "n_critics": int | null,
                               "family": str, "config": {"n_iterations": int, ...}}; every key is
                               optional
@@ -46,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from sb3_uacer.common.checks import is_integer
+from sb3_uacer.common.files import write_atomic, zip_members
 from sb3_uacer.common.registry import check_choice
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation.metrics import MeanSE, mean_se, training_stability
@@ -54,6 +58,7 @@ from sb3_uacer.evaluation.tables import SPREADS, Cells, latex_table, markdown_ta
 
 RECORD_FILE = "robustness.npz"
 WORST_CASE_FILE = "worst_case.json"
+PROTAGONIST_FILE = "protagonist.zip"
 CONFIG_FILE = "config.json"
 
 
@@ -112,7 +117,14 @@ def _read_run(task: str, method: str, seed: int, path: Path, notes: list[str]) -
     if worst_case is not None:
         worst_case_protocol = worst_case.get("protocol")
         value = worst_case.get("mean_return")
-        if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+        attacked = worst_case.get("protagonist_zip_members")
+        current = zip_members(path / PROTAGONIST_FILE) if attacked is not None else None
+        if current is not None and [list(member) for member in current] != attacked:
+            notes.append(
+                f"{path / WORST_CASE_FILE}: measured on an earlier {PROTAGONIST_FILE} than the run's (it trained "
+                "on since); ignored: run worst-case again"
+            )
+        elif isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
             worst_case_return = float(value)
         else:
             notes.append(f"{path / WORST_CASE_FILE}: no finite mean_return; ignored")
@@ -293,8 +305,25 @@ def _task_order(task: str) -> tuple[int, str]:
 
 
 def _write(path: Path, text: str, result: Report) -> None:
-    path.write_text(text)
+    write_atomic(path, text)  # a kill leaves the previous file, never a torn one
     result.files.append(path)
+
+
+_TABLES = ("stability", "robustness", "worst_case")
+_FIGURES = ("curves_", "heatmaps_", "k_analysis_")
+
+
+def _remove_stale_outputs(out_dir: Path, written: set[Path], notes: list[str]) -> None:
+    """Remove the tables and figures an earlier report wrote to ``out_dir`` and this one did not (a table
+    of results that are gone, a figure of a task no longer there): the folder holds one report only."""
+    for path in sorted(out_dir.iterdir()):
+        stem, _, suffix = path.name.rpartition(".")
+        is_output = (stem in _TABLES and suffix in ("md", "tex")) or (
+            stem.startswith(_FIGURES) and suffix in ("png", "pdf")
+        )
+        if is_output and path.is_file() and path not in written:
+            path.unlink()
+            notes.append(f"{path.name}: from an earlier report, removed")
 
 
 def report(
@@ -420,6 +449,7 @@ def report(
     _write(out_dir / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n", result)
     if not runs:
         notes.append(f"no runs found in {runs_dir}")
+    _remove_stale_outputs(out_dir, {*result.files, out_dir / "report.md"}, notes)
     figures = [f"- [{path.name}]({path.name})" for path in result.files if path.suffix == ".png"]
     text = "\n".join(
         [

@@ -11,15 +11,18 @@ bundled ffmpeg, GIF (Pillow) where that is missing: ``pip install "sb3-uacer[vid
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from sb3_uacer.common.files import publish, share_like_open, write_atomic
 from sb3_uacer.envs import AdversarialEnv
 from sb3_uacer.envs.pendulum import AdversarialPendulumEnv
 from sb3_uacer.envs.temperature import TemperatureEnv
@@ -308,15 +311,29 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> t
         import imageio_ffmpeg
 
         height, width = first.shape[:2]
-        writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, macro_block_size=2)
-        writer.send(None)
+        # ffmpeg writes a file of its own beside the video, renamed into place once complete: an interrupted
+        # run leaves the previous video (ffmpeg's -y truncated it at once), and the next run removes the rest
+        for stale in path.parent.glob(f".{path.name}.*.partial.mp4"):
+            stale.unlink(missing_ok=True)
+        descriptor, partial = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.", suffix=".partial.mp4"
+        )
+        os.close(descriptor)
         try:
-            writer.send(np.ascontiguousarray(first))
-            for frame in frames:
-                writer.send(np.ascontiguousarray(frame))
-                count += 1
-        finally:
-            writer.close()
+            writer = imageio_ffmpeg.write_frames(partial, (width, height), fps=fps, macro_block_size=2)
+            writer.send(None)
+            try:
+                writer.send(np.ascontiguousarray(first))
+                for frame in frames:
+                    writer.send(np.ascontiguousarray(frame))
+                    count += 1
+            finally:
+                writer.close()
+            share_like_open(partial)
+            publish(partial, path)
+        except BaseException:
+            Path(partial).unlink(missing_ok=True)
+            raise
         return path, count
     from PIL import Image
 
@@ -325,7 +342,9 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> t
         rest.append(Image.fromarray(frame).quantize(colors=255))
     count += len(rest)
     # Pillow merges identical consecutive frames; the step counter in the corner keeps every frame distinct.
+    gif = io.BytesIO()
     Image.fromarray(first).quantize(colors=255).save(
-        path, save_all=True, append_images=rest, duration=1000.0 / fps, loop=0
+        gif, format="GIF", save_all=True, append_images=rest, duration=1000.0 / fps, loop=0
     )
+    write_atomic(path, gif.getvalue())
     return path, count

@@ -354,3 +354,58 @@ def test_methods_without_runs_are_refused_before_anything_is_written(runs_dir, t
     ):
         report(runs_dir, tmp_path / "out", methods=["UACER", "UACR"])
     assert not (tmp_path / "out").exists()
+
+
+def test_an_interrupted_report_leaves_every_previous_file_whole(runs_dir, tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    out = tmp_path / "out"
+    report(runs_dir, out)
+    before = {path.name: path.read_bytes() for path in out.iterdir()}
+
+    def killed_while_saving(self, file, *args, **kwargs):
+        file.write(b"\x89PNG half an image")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Figure, "savefig", killed_while_saving)
+    with pytest.raises(KeyboardInterrupt):
+        report(runs_dir, out)
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == before  # no torn or temporary file
+
+
+def test_a_rerun_removes_the_tables_and_figures_of_results_that_are_gone(runs_dir, tmp_path):
+    out = tmp_path / "out"
+    report(runs_dir, out)
+    (out / "notes.txt").write_text("mine")
+    for seed in (0, 1):
+        (runs_dir / "Pendulum" / "UACER" / f"seed_{seed}" / "worst_case.json").unlink()
+    (runs_dir / "Pendulum" / "QARL" / "seed_0" / "worst_case.json").unlink()
+    result = report(runs_dir, out)
+    assert not (out / "worst_case.md").exists() and not (out / "worst_case.tex").exists()
+    assert {path.name for path in out.iterdir()} == {path.name for path in result.files} | {"notes.txt"}
+    text = (out / "report.md").read_text()
+    assert "- worst_case.md: from an earlier report, removed" in text
+    assert "- worst_case.tex: from an earlier report, removed" in text
+
+
+def test_a_worst_case_of_an_earlier_protagonist_is_left_out(runs_dir, tmp_path):
+    import zipfile
+
+    folder = runs_dir / "Pendulum" / "QARL" / "seed_0"
+    with zipfile.ZipFile(folder / "protagonist.zip", "w") as archive:
+        archive.writestr("policy.pth", b"iteration 2")
+    members = [
+        [info.filename, info.CRC, info.file_size]
+        for info in zipfile.ZipFile(folder / "protagonist.zip").infolist()
+    ]
+    worst_case = json.loads((folder / "worst_case.json").read_text())
+    (folder / "worst_case.json").write_text(json.dumps({**worst_case, "protagonist_zip_members": members}))
+    runs, notes = load_runs(runs_dir)
+    assert [run.worst_case_return for run in runs if run.path == folder] == [50.0]
+    with zipfile.ZipFile(folder / "protagonist.zip", "w") as archive:  # the run trained on (resumed)
+        archive.writestr("policy.pth", b"iteration 3")
+    runs, notes = load_runs(runs_dir)
+    assert [run.worst_case_return for run in runs if run.path == folder] == [None]
+    assert f"{folder / 'worst_case.json'}: measured on an earlier protagonist.zip than the run's" in " ".join(
+        notes
+    )
