@@ -11,17 +11,23 @@ What a checkpoint writes of a replay buffer depends on its rows, not on their va
 "before" is SB3's ``save_replay_buffer`` (the pickle that format-1 checkpoints held), measured at
 the reported iterations; "after" is the trainer's segments plus manifest. The models (SB3 zips
 with optimizer states) are written the same way in both, and counted apart. At the end the newest
-checkpoint is loaded and its buffers are compared with the in-memory ones bit for bit.
+checkpoint is loaded and its buffers are compared with the in-memory ones bit for bit. Last, each
+agent takes one gradient step (so Adam's two moment tensors per parameter exist, as in any trained
+agent) and is saved: the size of a trained agent's zip. The notes under the table are computed from
+these measurements (scaled to a paper run's 200 iterations where fewer ran).
 
     python benchmarks/checkpoint_cost.py --output benchmarks/checkpoint_cost.md
+    python benchmarks/checkpoint_cost.py --iterations 10 --report 1 10     # a short check
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import platform
+import os
+import shlex
 import shutil
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -32,25 +38,18 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.logger import Logger
+from throughput import cpu_model
 
 from sb3_uacer import AdversarialTrainer
-from sb3_uacer.common.replay_checkpoint import SEGMENTS, ReplayCheckpointer
+from sb3_uacer.common.replay_checkpoint import SEGMENTS, ReplayCheckpointer, manifest_name
 from sb3_uacer.experiment import build_trainer, load_config, task_env
 
 CONFIG = "zoo_configs/adversarial/qarl_uacer.yml"
 TASK = "WalkerRun"
 MB = 1e6
-NOTES = """Notes:
-
-- Targets: under 5 MB per agent at iteration 1 (0.59 MB) and under 1 GB per agent over 200 iterations
-  (~0.12 GB). A segment holds exactly the iteration's rows (2,500 x (2 x 25 + 6 + 3) float32 = 590 kB for
-  the protagonist); the manifest grows by one line per segment (~20 kB at iteration 200).
-- The models here are untrained: Adam creates its two moment tensors per parameter at the first step,
-  so their zips hold 6.2 MB; a trained agent's holds ~13 MB. Written whole at every checkpoint, as before, they are now
-  most of what a checkpoint writes (200 x 2 x ~13 MB ~ 5 GB per paper run, of which one copy stays).
-- The pickle's seconds vary with the page cache and the other work on this shared 2-core machine;
-  the bytes do not.
-"""
+PAPER_ITERATIONS = 200
+"""Iterations of a paper run, the scale the notes extrapolate to when fewer were measured."""
 
 
 def _files(path: Path) -> dict[Path, int]:
@@ -110,6 +109,7 @@ def run(iterations: int, report: list[int], root: Path) -> dict[str, Any]:
     after_replay_total: dict[str, int] = defaultdict(int)
     checkpoints, before_folder = root / "checkpoints", root / "before"
     agents = {id(model): agent for agent, model in trainer.models.items()}
+    manifest_bytes: dict[str, list[int]] = defaultdict(list)  # per agent, after each iteration
     for iteration in range(1, iterations + 1):
         for model in trainer.models.values():
             model.num_timesteps += _add_phase(model.replay_buffer, episodes, horizon, rng)
@@ -128,6 +128,7 @@ def run(iterations: int, report: list[int], root: Path) -> dict[str, Any]:
         new = {file: size for file, size in _files(checkpoints).items() if file not in existing}
         row: dict[str, Any] = {"stored": trainer.protagonist.replay_buffer.size(), "save_s": total_seconds}
         for agent in trainer.models:
+            manifest_bytes[agent].append((folder / manifest_name(agent)).stat().st_size)
             replay = sum(
                 size
                 for file, size in new.items()
@@ -161,6 +162,8 @@ def run(iterations: int, report: list[int], root: Path) -> dict[str, Any]:
         for agent, model in trainer.models.items()
     )
     return {
+        "manifest_bytes": manifest_bytes,
+        "trained_model_bytes": _trained_model_bytes(trainer, root / "trained"),
         "rows": rows,
         "after_total": dict(after_replay_total),
         "disk": disk,
@@ -173,10 +176,74 @@ def run(iterations: int, report: list[int], root: Path) -> dict[str, Any]:
     }
 
 
+def _trained_model_bytes(trainer: AdversarialTrainer, folder: Path) -> dict[str, int]:
+    """Each agent's zip after one gradient step of the actor and the critics (Adam's moments exist)."""
+    folder.mkdir()
+    sizes = {}
+    for agent, model in trainer.models.items():
+        model.set_logger(Logger(folder=None, output_formats=[]))  # train() records its losses
+        # the actor's first update waits for actor_learning_starts transitions (5000 here)
+        model.num_timesteps = max(model.num_timesteps, getattr(model, "actor_learning_starts", 0))
+        model.train(gradient_steps=1, batch_size=model.batch_size)
+        path = folder / f"{agent}.zip"
+        model.save(path)
+        sizes[agent] = path.stat().st_size
+    return sizes
+
+
 def _same(a: ReplayBuffer, b: ReplayBuffer) -> bool:
     fields = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
     return (a.pos, a.full) == (b.pos, b.full) and all(
         np.array_equal(getattr(a, name), getattr(b, name)) for name in fields
+    )
+
+
+def notes(result: dict[str, Any], paper_iterations: int = PAPER_ITERATIONS) -> str:
+    """The notes under the table, every number from ``result``."""
+    n = result["iterations"]
+    agents = list(result["actions"])
+    first_iteration, first = next(iter(result["rows"].items()))
+    scale = paper_iterations / n
+    largest = max(agents, key=lambda agent: result["after_total"][agent])
+    over_run = f"{result['after_total'][largest] / 1e9:.3f} GB for the {largest} over {n} iterations"
+    if n != paper_iterations:
+        over_run += f", ~{result['after_total'][largest] * scale / 1e9:.2f} GB scaled to {paper_iterations}"
+    protagonist = agents[0]
+    observation, action = result["observation"][0], result["actions"][protagonist][0]
+    segment = result["transitions"] * (2 * observation + action + 3) * 4
+    manifest = result["manifest_bytes"][protagonist]
+    manifest_text = f"{manifest[-1] / 1e3:.1f} kB after {n} iterations"
+    if n != paper_iterations and n > 1:
+        per_segment = (manifest[-1] - manifest[0]) / (n - 1)
+        at_paper = manifest[0] + per_segment * (paper_iterations - 1)
+        manifest_text += f", ~{at_paper / 1e3:.0f} kB at iteration {paper_iterations} at that rate"
+    untrained = ", ".join(f"{first[agent]['model_bytes'] / MB:.1f}" for agent in agents)
+    trained = result["trained_model_bytes"]
+    trained_text = ", ".join(f"{trained[agent] / MB:.1f}" for agent in agents)
+    per_checkpoint = sum(trained.values())
+    every = 5
+    return "\n".join(
+        [
+            "Notes (computed from the measurements above):",
+            "",
+            f"- Targets: under 5 MB per agent at iteration 1 ({first[protagonist]['after_bytes'] / MB:.2f} MB for "
+            f"the {protagonist} at iteration {first_iteration}) and under 1 GB per agent over "
+            f"{paper_iterations} iterations ({over_run}). A segment holds exactly the iteration's rows "
+            f"({result['transitions']:,} x (2 x {observation} + {action} + 3) float32 = {segment / 1e3:.0f} kB "
+            f"for the {protagonist}: observation, next observation, action, reward, done, timeout); the "
+            f"manifest grows by one line per segment ({manifest_text}).",
+            f"- Model zips ({', '.join(agents)}): {untrained} MB untrained (Adam creates its two moment tensors "
+            f"per parameter at the first step), {trained_text} MB after one gradient step (saved at the end of "
+            "this run), the size of a trained agent's. Written whole at every checkpoint, they are most of "
+            f"what a checkpoint writes: {paper_iterations} x {per_checkpoint / MB:.1f} MB = "
+            f"{paper_iterations * per_checkpoint / 1e9:.1f} GB per paper run with a checkpoint every iteration, "
+            f"{paper_iterations // every} x {per_checkpoint / MB:.1f} MB = "
+            f"{paper_iterations // every * per_checkpoint / 1e9:.1f} GB with `checkpoint_every: {every}`; "
+            "one copy stays.",
+            "- The seconds vary with the page cache and the other work on the machine (see the load "
+            "average above); the bytes do not.",
+            "",
+        ]
     )
 
 
@@ -187,8 +254,9 @@ def markdown(result: dict[str, Any], command: str) -> str:
         "",
         f"Command: `{command}`",
         "",
-        f"Machine: {platform.processor() or platform.machine()}, {_cpu()}, torch {th.__version__}, one thread; "
-        "the checkpoint folder on the local disk (a shared filesystem changes the seconds, not the bytes).",
+        f"Machine: {cpu_model()}, torch {th.__version__}, one thread, 1-minute load average "
+        f"{result['load'][0]:.1f} before and {result['load'][1]:.1f} after the run; the checkpoint folder on the "
+        "local disk (a shared filesystem changes the seconds, not the bytes).",
         "",
         f"Synthetic fill (see the script): {result['transitions']:,} transitions per agent and iteration "
         f"(5 episodes x 500 steps), observations {result['observation']}, actions "
@@ -224,17 +292,9 @@ def markdown(result: dict[str, Any], command: str) -> str:
         f"checkpoint took {result['load_s']:.1f} s; its replay buffers equal the in-memory ones bit for bit: "
         f"{result['identical']}.",
         "",
-        NOTES,
+        notes(result),
     ]
     return "\n".join(lines)
-
-
-def _cpu() -> str:
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    return "unknown CPU"
 
 
 def main() -> None:
@@ -245,9 +305,11 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=None, help="write the Markdown table here")
     args = parser.parse_args()
     th.set_num_threads(1)
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(dir=args.root) as scratch:
         result = run(args.iterations, [i for i in args.report if i <= args.iterations], Path(scratch))
-    command = "python benchmarks/checkpoint_cost.py" + (f" --output {args.output}" if args.output else "")
+    result["load"] = (load_before, os.getloadavg()[0])
+    command = shlex.join(["python", *sys.argv])
     text = markdown(result, command)
     print(text)
     if args.output is not None:

@@ -14,12 +14,12 @@ which walks every module on every call). Results: benchmarks/rollout_cost.md.
 from __future__ import annotations
 
 import argparse
-import platform
 import statistics
 import time
 
 import torch as th
 from stable_baselines3.sac.policies import SACPolicy
+from throughput import cpu_model
 
 from sb3_uacer import UACERSAC, AdversarialTrainer
 from sb3_uacer.common.policies import ActorChoicePolicy
@@ -56,7 +56,7 @@ def main() -> None:
     th.set_num_threads(args.threads)
     print(
         f"{args.rounds} rounds of one RARL iteration (2 phases of one {args.horizon}-step episode), "
-        f"{args.threads} thread(s), torch {th.__version__}, {platform.processor() or platform.machine()}\n"
+        f"{args.threads} thread(s), torch {th.__version__}, {cpu_model()}\n"
     )
     print("| task | package: ms per env step (median) | SB3's set_training_mode | saved |")
     print("|---|---|---|---|")

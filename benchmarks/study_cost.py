@@ -10,7 +10,8 @@ for the run's task and ``evaluation.n_envs`` (``SWEEP_MS``), and for CAT every p
 ``MAS_MS``. The gradient-step costs are benchmarks/throughput.md's ms per env step (one gradient step
 per env step, batch 256, 3 x 256) minus its ~1.5 ms of rollout, interpolated linearly in K between the
 measured K = 2, 5, 10. ``--costs`` picks the measurement: ``avx512-fp32``
-(2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower), ``amx-fp32`` and
+(2 threads on the AVX-512 VM, 2026-12-13; one thread taken as 1.47x slower, a factor from
+another machine: see ``ONE_THREAD``), ``amx-fp32`` and
 ``amx-bf16`` (1 thread on the Xeon with AMX, 2026-12-15, ``precision="fp32"`` / ``"bf16"``). Only runs
 at the paper's network size are estimated: smaller networks are far cheaper and not covered.
 """
@@ -55,7 +56,16 @@ MAS_MS = {"reference": 0.74, "squashed": 3.03}
 descent runs all 27 steps at any radius > 0): ``python benchmarks/mas_cost.py`` on WalkerRun, one
 thread of the 2-core AMD EPYC (2026-12-17, benchmarks/mas_cost.md)."""
 ONE_THREAD = 1.47
-"""1-thread / 2-thread time of a gradient step (PERFORMANCE.md: SB3 SAC 43.3 / 29.5 ms)."""
+"""1-thread / 2-thread time of a gradient step, used to scale the ``avx512-fp32`` costs to one thread.
+Not measured on the AVX-512 VM those costs come from: it is SB3's SAC, K = 2, on another machine, the
+2-core AMD EPYC under KVM of /work/shared/reference/PERFORMANCE.md (``train()`` 43.3 / 29.5 ms per step;
+that file calls the CPU Zen 1, family and model not recorded). The AVX-512 VM's own 1- and 2-thread
+runs of 2026-12-13 (benchmarks/throughput.md, two runs of the same day) give per K: env steps/s 1.24x
+(SB3 SAC K = 2), 1.20x (SB3 K = 5), 1.34x / 1.25x (UACERSAC K = 2 diversity off / on), 1.38x / 1.53x
+(K = 5); gradient step alone (ms per env step minus 1.5 ms) 1.37x / 1.26x at K = 2, 1.39x / 1.56x at
+K = 5, K = 10 not measured on one thread. Those in place of 1.47 give 1,807 core-hours for the paper
+studies instead of 1,770 (K = 10 kept at 1.47; 1,820 with K = 5's ratios there): K = 2 runs cheaper,
+the K = 5 UACER runs 875 -> 923 (benchmarks/study_paper.md)."""
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,8 @@ seeds: [0, 1, 2, 3, 4]
 threads_per_run: 1
 # bf16 matmuls for every agent (benchmarks/throughput.md: K = 5 at 1.9x SB3's SAC on one thread of a
 # CPU with AMX, against 1.15x in fp32). On a CPU or GPU without native bf16 the runs refuse to start
-# with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.4x the compute).
+# with the reason: drop the two precision entries to run in fp32 (benchmarks/study_paper.md: ~1.5x the compute,
+# 1,295 against 851 core-hours for the two study files, estimated from 1-thread steps on a Xeon with AMX).
 # The robustness sweeps use the reference perturbation protocol (see the header), seed each sweep's
 # episodes apart (evaluation.episode_seeds: per_sweep, from the run's seed and the iteration: the QARL
 # code's evaluations draw fresh episodes, and Table III's stability metric counts their noise) and run

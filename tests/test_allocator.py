@@ -46,10 +46,12 @@ def page_faults(mode: str) -> tuple[bool, int]:
 def test_it_removes_most_page_faults_of_ensemble_passes() -> None:
     applied, kept = page_faults("keep")
     assert applied
-    # glibc's defaults give the 1.3 MB blocks back to the OS on every pass: 7,392-25,440 faults in 16
-    # processes on the AMD EPYC, against 0-960 with the setting (with 10 passes the two came within
-    # 3.4x). Where a process's heap happens to be laid out so that nothing is trimmed, the defaults
-    # fault little too (320 once in CI), so the defaults get up to three processes.
+    # glibc's defaults give the 1.3 MB blocks back to the OS on every pass: on the 2-core AMD EPYC
+    # (family 25 model 1) 4,355-22,880 faults in 8 processes on 2026-12-24 (7,392-25,440 in 16 in an
+    # earlier session), against 0-960 with the setting (benchmarks/throughput.md, glibc section; with
+    # 10 passes the two came within 3.4x). Where a process's heap happens to be laid out so that
+    # nothing is trimmed, the defaults fault little too (320 once in CI), so the defaults get up to
+    # three processes.
     default = 0
     for _ in range(3):
         default = max(default, page_faults("default")[1])

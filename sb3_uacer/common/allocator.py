@@ -3,9 +3,9 @@
 The tensors of a K-member ensemble are K times those of one critic (K = 5, 3 x 256, batch 256:
 1.3 MB each). glibc gives such blocks back to the OS when a step frees them and the next step
 page-faults them in again: 187-1,207 page faults per UACERSAC gradient step at K = 5 with
-diversity (419-936 without; AMD EPYC), none for SB3's SAC,
+diversity (419-936 without; 2-core AMD EPYC, family 25 model 1, 2026-12-17), none for SB3's SAC,
 whose per-critic tensors are 256 KB. Keeping up to 64 MiB of freed memory removes them (K = 5 with
-diversity about 5% faster per gradient step, ``benchmarks/throughput.md``). It is a process-wide
+diversity about 5% faster per gradient step on one thread of that CPU, ``benchmarks/throughput.md``). It is a process-wide
 setting, so the library never makes it on import: the command line (``python -m sb3_uacer``,
 ``python -m sb3_uacer.zoo``) and each run of a sweep call :func:`keep_freed_memory`, and a script
 may too.

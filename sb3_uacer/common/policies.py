@@ -70,7 +70,8 @@ class ActorChoicePolicy(SACPolicy):
         SB3 calls it in every gradient step, rollout step and ``predict``: four times per env step of
         an adversarial phase (the learner's three, the frozen opponent's ``predict``), of which two
         change the mode. ``train(mode)`` sets each module's flag through ``nn.Module.__setattr__``:
-        ~60 us for UACERSAC's policy, ~160 us for SAC's; reading the flags costs a third of that.
+        ~60 us for UACERSAC's policy, ~160 us for SAC's; reading the flags costs a third of that
+        (2-core AMD EPYC, 2026-12-18: ``benchmarks/rollout_cost.md``).
         """
         if self.training != mode or any(
             module.training != mode for module in itertools.chain(self.actor.modules(), self.critic.modules())

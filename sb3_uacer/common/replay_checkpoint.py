@@ -1,7 +1,7 @@
 """Replay buffers in checkpoints, stored as append-only ``.npz`` segments instead of one pickle.
 
 SB3's ``save_replay_buffer`` pickles the whole preallocated arrays: with ``buffer_size`` 1e6 that is
-~228 MB per agent (WalkerRun) at every checkpoint, however few transitions are stored. Here a
+228-236 MB per agent (WalkerRun, ``benchmarks/checkpoint_cost.md``) at every checkpoint, however few transitions are stored. Here a
 checkpoint writes only the rows added since the previous checkpoint, as one ``.npz`` segment (two
 where the ring wraps around) under ``<root>/replay/<name>/``, and a small JSON manifest in the
 checkpoint's folder lists, in write order, the segments that rebuild the buffer: rows

@@ -19,8 +19,9 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "leaky_relu": nn.Lea
 def _elu_(hidden: th.Tensor) -> th.Tensor:
     """ELU (alpha 1) in place, as ``max(x, 0) + (exp(min(x, 0)) - 1)`` on the CPU.
 
-    ``F.elu_`` computes ``expm1``, which torch's CPU kernels do not vectorize: ~2x the cost of
-    this form in fp32, the largest elementwise cost of a diverse ensemble. ``exp(x) - 1`` differs
+    ``F.elu_`` computes ``expm1``, which torch's CPU kernels do not vectorize: 1.6-1.7x the cost of
+    this form in fp32 on a 2-core AMD EPYC with AVX2 (360-395 against 223-229 us for a (2, 256, 256)
+    member slice, 1 thread: ``benchmarks/throughput.md``), the largest elementwise cost of a diverse ensemble. ``exp(x) - 1`` differs
     from ``expm1(x)`` by at most one rounding of 1 (6e-8 in fp32). A bf16 input is computed in
     fp32 and rounded once (bf16 elementwise kernels convert on every op; this is faster).
     """
@@ -99,7 +100,9 @@ def _output_layer(hidden: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.T
     """``sum_j hidden_j weight_j + bias`` per member: ``(K, batch, d)``, ``(K, 1, d)``, ``(K, 1)`` -> ``(K, batch)``.
 
     In the weights' precision. For hidden units in the same precision a multiply-and-sum, which
-    is 2% faster than a one-column matmul (PERFORMANCE.md).
+    made a K = 5 gradient step 2% faster than a one-column matmul on the 2-core AMD EPYC of
+    PERFORMANCE.md (2 threads); the op alone, forward + backward of (5, 256, 256), took 450 against
+    1,032 us on the family 25 model 1 AMD EPYC (``benchmarks/throughput.md``, 1 thread).
     """
     if hidden.dtype == weight.dtype:
         return (hidden * weight).sum(dim=-1) + bias

@@ -5,7 +5,8 @@ Gymnasium's ``FlattenObservation`` cost a large share of a raw step (``benchmark
 A step makes the calls dm_control's ``Environment.step`` makes (the task's ``before_step``, the
 physics substeps, ``after_step``, reward, observation, termination) without building its
 ``TimeStep`` or counting its own time limit: the horizon is the episode limit. That is a few
-microseconds of a ~30 us cheetah step, the share the adversary, the checks and the flattening need.
+microseconds of a ~31 us cheetah step (raw dm_control, 2-core AMD EPYC, 2026-12-13:
+``benchmarks/env_throughput.md``), the share the adversary, the checks and the flattening need.
 The observation is the task's dict concatenated in its own order (shimmy's ``Dict`` space would sort
 the keys), the layout QARL used; it is one ``np.concatenate`` into float32, which measured cheaper
 than dm_control's ``flat_observation`` followed by a cast. Seeding matches shimmy's

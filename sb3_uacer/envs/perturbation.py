@@ -2,8 +2,9 @@
 
 ``with perturb(env, {"mass:torso": 5.0, "friction": 0.1}): ...`` sets the named values on the env's
 live model, and on leaving the block (also by an exception) writes the saved values back exactly.
-Setting a grid point touches a few model entries (and, on MuJoCo, one ``mj_setConst``, ~30 us), so a
-121-point sweep runs on one env instance.
+Setting a grid point touches a few model entries (and, on MuJoCo, ``mj_setConst``: 3-9 us on the
+dm_control tasks, ~0.1 ms per point set and restored, on a 2-core AMD EPYC;
+``benchmarks/sweep_throughput.md``), so a 121-point sweep runs on one env instance.
 
 Two protocols (``PROTOCOLS``):
 

@@ -443,8 +443,9 @@ class RobustnessEvalCallback(EventCallback):
         :func:`~sb3_uacer.envs.perturb`).
     :param n_envs: episodes run in lockstep with one batched ``predict`` per step (the eval env and
         ``n_envs - 1`` deep copies of it, made once; see :func:`evaluate_robustness`). 1 (the default)
-        runs them one after another, as QARL's code; 11 (a grid row) makes a dm_control sweep 2-4x
-        faster for 5-12 MB per copy (``benchmarks/sweep_throughput.md``).
+        runs them one after another, as QARL's code; 11 (a grid row) makes a dm_control sweep 2.0-3.8x
+        faster for 5-12 MB per copy (1 thread of the 2-core AMD EPYC, family 25 model 1, 2026-12-17;
+        ``benchmarks/sweep_throughput.md``).
     :param record_path: the ``.npz`` file that keeps every evaluation; None keeps them in memory only.
     :param callback_after_eval: an SB3 callback to run after each evaluation; it can stop training.
     :param verbose: 1 prints each evaluation.

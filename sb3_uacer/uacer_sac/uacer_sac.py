@@ -95,10 +95,13 @@ class UACERSAC(SAC):
         ``learning_starts`` counts them (``num_timesteps``: each env of a VecEnv counts); the critics
         start at ``learning_starts``
     :param precision: ``"fp32"`` (SB3's numerics) or ``"bf16"``: the hidden-layer matmuls of the
-        critics (online and target) and of the actor in bfloat16 with fp32 accumulation, 1.3-1.9x
-        fp32's env steps/s on a Xeon with AMX (``benchmarks/throughput.md``; K = 2 to 10, 1 or 2
-        threads), for hardware that multiplies bf16 natively (CPUs with AMX or AVX512-BF16, GPUs of
-        compute capability >= 8.0; refused elsewhere, see ``sb3_uacer.common.precision``). Weights
+        critics (online and target) and of the actor in bfloat16 with fp32 accumulation. On a
+        2-core Intel Xeon with AMX (``benchmarks/throughput.md``, 2026-12-15) bf16 gave this many
+        times fp32's env steps/s, diversity on / off: K = 2 1.31x / 1.34x on 1 thread, 1.02x /
+        1.00x on 2 threads; K = 5 1.65x / 1.70x on 1 thread, 1.45x / 1.41x on 2; K = 10 (1 thread)
+        1.92x / 2.05x. It is meant for hardware that multiplies bf16 natively (CPUs with AMX or
+        AVX512-BF16, GPUs of compute capability >= 8.0; refused elsewhere, see
+        ``sb3_uacer.common.precision``). Weights
         (the target critics' Polyak averages included), optimiser states, the critics' outputs, the
         TDU mean and std, log-probabilities, the TD target, the losses and the entropy coefficient
         stay fp32; rollouts and ``predict`` compute in fp32

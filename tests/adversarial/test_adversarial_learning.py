@@ -4,14 +4,17 @@ adversaries they train hurt.
 Each run: 15 iterations x 1 episode of 200 steps per agent, K = 3, 2 x 64, lr 1e-3 (one run per
 method, shared by its tests). The protagonist is evaluated over 5 deterministic episodes: against
 its trained adversary (beating a uniformly random protagonist there, -1100 vs below -1200, fails
-when either side's learning is broken; the tests' seed 0 against its trained adversary: RARL -595,
-QARL -938 on an Intel Xeon, QARL -540 on an AMD EPYC, random protagonists -1316 or lower, in
-``benchmarks/adversary_margin.md``), and with no force (the zero-force return), which the
-trained adversary must lower by ``MARGIN``. ``benchmarks/adversary_margin.py`` runs exactly these
-functions over seeds 0-4 (``benchmarks/adversary_margin.md``): margins RARL 86-365 (median 328;
-seed 0: 241), QARL 48-699 (median 70; seed 0: 699) on an Intel Xeon; the thresholds are about half
-the smallest. On an AMD EPYC the QARL margins were -172..686 (seed 1: -172, seed 0: 304): at this
-budget a QARL adversary does not hurt every seed, so the QARL tests run seed 0 (699 and 304).
+when either side's learning is broken; the tests' seed 0 against its trained adversary on the 2-core
+AMD EPYC (family 25 model 1): RARL -593, QARL -540, random protagonists -1355 or lower, in
+``benchmarks/adversary_margin.md``), and with no force (the zero-force return), which the trained
+adversary must lower by ``MARGIN``. ``benchmarks/adversary_margin.py`` runs exactly these functions
+over seeds 0-4. The latest runs, on that AMD EPYC (``benchmarks/adversary_margin.md``: RARL at
+commit ``7b6d9c9``, QARL on the same machine, commit not recorded): margins RARL -388..364 (median
+196; seed 0: 364; seed 4's protagonist did not learn), QARL -172..686 (median 71; seed 0: 304). At
+this budget an adversary does not hurt every seed, so the tests run seed 0, and the thresholds (RARL
+40, QARL 20) are about a tenth or less of seed 0's margin, no longer "about half the smallest". They
+were set from an earlier, undated run on an Intel Xeon (RARL 86-365, QARL 48-699; seed 0: 241 and
+699), where they were about half the smallest margin.
 
 The worst-case evaluation: a fresh adversary with the same settings, trained for
 ``WORST_CASE_EPISODES`` episodes against RARL's frozen protagonist, must push it ``WORST_CASE_MARGIN``

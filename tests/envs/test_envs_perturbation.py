@@ -275,7 +275,7 @@ def test_a_121_point_sweep_reuses_one_env_cheaply(model_snapshot):
             pass
     assert (
         time.perf_counter() - start < 2.0
-    )  # ~121 x 4 mj_setConst calls of ~30 us; re-creating takes ~0.1 s each
+    )  # ~0.1 ms per point (mj_setConst 3-9 us) against ~0.08 s per new env: benchmarks/sweep_throughput.md
     assert model_snapshot(model) == nominal
 
 

@@ -1,8 +1,8 @@
 """UACERSAC learns: a short Pendulum run must clearly beat a random policy.
 
 Measured with this configuration (4000 steps, K = 3, 2 x 64, lr 1e-3, 5 deterministic episodes) by
-``benchmarks/learning_threshold.py`` (``benchmarks/learning_threshold.md``): seeds 0-4 reached -213 to
--385 (seed 0: -213); a random policy scores -1333 on the same episodes. The threshold -700 leaves room
+``benchmarks/learning_threshold.py`` (``benchmarks/learning_threshold.md``, on the 2-core AMD EPYC):
+seeds 0-4 reached -213 to -385 (seed 0: -213); a random policy scores -1333 on the same episodes. The threshold -700 leaves room
 for platform noise but fails with broken gradients.
 """
 

@@ -1,5 +1,6 @@
 # An example study: QARL with and without UACER against plain SAC on the cheap adversarial Pendulum,
-# 2 seeds each, at the Pendulum entries' budget (20 iterations); measured 3.7 minutes on 2 cores.
+# 2 seeds each, at the Pendulum entries' budget (20 iterations); measured 3.7 minutes on 2 cores (CPU
+# model, load and date not recorded; each run is the size of the README's quick start).
 #
 #   python -m sb3_uacer sweep --config zoo_configs/adversarial/study.yml
 #
