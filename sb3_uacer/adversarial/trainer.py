@@ -8,7 +8,6 @@ actions. Each model keeps its own replay buffer, filled only in its own phases.
 
 from __future__ import annotations
 
-import importlib
 import importlib.util
 import json
 import os
@@ -37,6 +36,7 @@ from sb3_uacer.adversarial.methods import AdversarialMethod, AgentName, Phase, m
 from sb3_uacer.common.checks import check_bool, check_count, check_kwargs
 from sb3_uacer.common.files import publish, share_like_open, write_atomic
 from sb3_uacer.common.precision import PrecisionFallbackWarning
+from sb3_uacer.common.registry import class_path, import_class
 from sb3_uacer.common.replay_checkpoint import ReplayCheckpointer
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, OpponentView, ProtagonistView
 
@@ -143,10 +143,6 @@ def _check_callbacks(callbacks: Sequence[Any], protagonist_callback: Any, advers
                 )
 
 
-def _class_path(obj: object) -> str:
-    return f"{type(obj).__module__}:{type(obj).__qualname__}"
-
-
 def _path_mover(saved_in: str | None, root: Path) -> Callable[[Any], Any]:
     """Map a saved path under the folder that held the checkpoint folder (``saved_in``'s parent) to
     the same place under the folder that holds ``root`` now; other values pass unchanged."""
@@ -179,12 +175,6 @@ def latest_checkpoint(root: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
     except (OSError, ValueError) as error:
         raise ValueError(f"{folder} is not a readable checkpoint: {error}") from None
     return folder, state
-
-
-def _import_class(path: str) -> Any:
-    """The object (a class) that ``path``, ``module:qualname``, names."""
-    module, _, name = path.partition(":")
-    return getattr(importlib.import_module(module), name)
 
 
 def _json_scalar(value: object) -> object:
@@ -602,9 +592,9 @@ class AdversarialTrainer:
             "task": {
                 name: mine for name, (mine,) in _task_settings(self.protagonist_view.shared_env).items()
             },
-            "method": _class_path(self.method),
+            "method": class_path(self.method),
             "method_state": self.method.state_dict(),
-            "models": {agent: _class_path(model) for agent, model in self.models.items()},
+            "models": {agent: class_path(model) for agent, model in self.models.items()},
             "replay_buffers": save_replay_buffers,
             "history": self.history,
             "rng": _rng_state(),
@@ -616,7 +606,7 @@ class AdversarialTrainer:
                 "verbose": self.verbose,
             },
             "callbacks": [
-                {"class": _class_path(callback), "kwargs": resume_kwargs()}
+                {"class": class_path(callback), "kwargs": resume_kwargs()}
                 for callback, resume_kwargs in resumable
                 if callable(resume_kwargs)
             ],
@@ -681,13 +671,13 @@ class AdversarialTrainer:
         if isinstance(view, ProtagonistView):  # checkpoints from before the record have no "task"
             _check_saved_task(folder, state.get("task", {}), view.shared_env)
         models: dict[str, OffPolicyAlgorithm] = {}
-        for agent, class_path in state["models"].items():
+        for agent, saved_class in state["models"].items():
             agent_env = protagonist_env if agent == "protagonist" else adversary_env
             if agent_env is None:
                 raise ValueError(
                     "the checkpoint has an adversary: pass env=<task> or adversary_env=<AdversaryView>"
                 )
-            model_class: type[OffPolicyAlgorithm] = _import_class(class_path)
+            model_class: type[OffPolicyAlgorithm] = import_class(saved_class)
             with warnings.catch_warnings():  # a run goes on in the precision it ran in, or not at all
                 warnings.simplefilter("error", PrecisionFallbackWarning)
                 try:
@@ -703,13 +693,13 @@ class AdversarialTrainer:
                 assert model.replay_buffer is not None  # load() sets the model up, buffer included
                 replay_checkpointer.restore(agent, model.replay_buffer, folder)
             models[agent] = model
-        method = _import_class(state["method"])()
+        method = import_class(state["method"])()
         method.load_state_dict(state["method_state"])
         moved = _path_mover(state.get("saved_in"), root)
         kwargs = {**{key: moved(value) for key, value in state.get("options", {}).items()}, **kwargs}
         if "callbacks" not in kwargs:
             kwargs["callbacks"] = [
-                _import_class(saved["class"])(**{key: moved(value) for key, value in saved["kwargs"].items()})
+                import_class(saved["class"])(**{key: moved(value) for key, value in saved["kwargs"].items()})
                 for saved in state.get("callbacks", [])
             ]
             if state.get("other_callbacks"):
@@ -719,7 +709,7 @@ class AdversarialTrainer:
                     stacklevel=2,
                 )
         else:
-            given = {_class_path(callback) for callback in kwargs["callbacks"] or ()}
+            given = {class_path(callback) for callback in kwargs["callbacks"] or ()}
             dropped = [saved["class"] for saved in state.get("callbacks", []) if saved["class"] not in given]
             if dropped:
                 warnings.warn(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar, cast
@@ -71,3 +72,15 @@ def resolve(
         return registry[cast(str, value)](**kwargs)  # a key of registry, so a name
     except TypeError as error:
         raise ValueError(f"bad {what}_kwargs {kwargs} for {what} {value!r}: {error}") from None
+
+
+def class_path(obj: object) -> str:
+    """``module:qualname`` of a class, or of an object's class: how checkpoints and records name them."""
+    cls = obj if isinstance(obj, type) else type(obj)
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def import_class(path: str) -> Any:
+    """The object (a class) that ``path``, ``module:qualname`` as :func:`class_path` writes it, names."""
+    module, _, name = path.partition(":")
+    return getattr(importlib.import_module(module), name)

@@ -28,6 +28,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_uacer.common.files import sync
+from sb3_uacer.common.registry import class_path
 
 FORMAT = "sb3_uacer.replay_buffer"
 VERSION = 1
@@ -57,10 +58,6 @@ _METADATA = frozenset(
 def manifest_name(name: str) -> str:
     """File name, in a checkpoint's folder, of the manifest of buffer ``name``."""
     return f"{name}_replay_buffer.json"
-
-
-def _class_path(obj: object) -> str:
-    return f"{type(obj).__module__}:{type(obj).__qualname__}"
 
 
 def _fields(buffer: ReplayBuffer | None) -> dict[str, np.ndarray]:
@@ -106,7 +103,7 @@ def check_supported(buffer: ReplayBuffer | None) -> None:
 
 def _layout(buffer: ReplayBuffer) -> dict[str, Any]:
     return {
-        "buffer_class": _class_path(buffer),
+        "buffer_class": class_path(buffer),
         "buffer_size": buffer.buffer_size,
         "n_envs": buffer.n_envs,
         "optimize_memory_usage": buffer.optimize_memory_usage,

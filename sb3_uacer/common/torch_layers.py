@@ -100,8 +100,8 @@ def _output_layer(hidden: th.Tensor, weight: th.Tensor, bias: th.Tensor) -> th.T
     """``sum_j hidden_j weight_j + bias`` per member: ``(K, batch, d)``, ``(K, 1, d)``, ``(K, 1)`` -> ``(K, batch)``.
 
     In the weights' precision. For hidden units in the same precision a multiply-and-sum, which
-    made a K = 5 gradient step 2% faster than a one-column matmul on the 2-core AMD EPYC of
-    PERFORMANCE.md (2 threads); the op alone, forward + backward of (5, 256, 256), took 450 against
+    made a K = 5 gradient step 2% faster than a one-column matmul on a 2-core AMD EPYC (2 threads,
+    an earlier session's measurement, script not kept); the op alone, forward + backward of (5, 256, 256), took 450 against
     1,032 us on the family 25 model 1 AMD EPYC (``benchmarks/throughput.md``, 1 thread).
     """
     if hidden.dtype == weight.dtype:

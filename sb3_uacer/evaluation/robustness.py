@@ -79,18 +79,6 @@ def _check_spaces(env: gym.Env, model: Model) -> None:
         ) from error
 
 
-def _episode_return(model: Model, env: gym.Env, seed: int, deterministic: bool) -> float:
-    """Undiscounted return of one episode started with ``reset(seed=seed)``."""
-    observation, _ = env.reset(seed=seed)
-    total, done = 0.0, False
-    while not done:
-        action, _ = model.predict(normalized_observation(model, observation), deterministic=deterministic)
-        observation, reward, terminated, truncated, _ = env.step(action)
-        total += float(reward)
-        done = terminated or truncated
-    return total
-
-
 def _stack(observations: list[Any]) -> Any:
     """A batch of observations as SB3's ``predict`` takes it (dict observations key by key)."""
     if isinstance(observations[0], dict):
@@ -104,7 +92,8 @@ def _lockstep_returns(
     """Undiscounted returns of one episode per env (``reset(seed=seeds[i])``), stepped together.
 
     One ``predict`` per step acts for every env whose episode is still running, as SB3's
-    ``evaluate_policy`` does on a VecEnv.
+    ``evaluate_policy`` does on a VecEnv; with one env, a batch of one (the same as ``predict`` of the
+    single observation, which SB3 makes a batch of one).
     """
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     totals = [0.0] * len(envs)
@@ -197,12 +186,9 @@ def evaluate_robustness(
             with contextlib.ExitStack() as perturbed:
                 for each, (values, _) in zip(batch_envs, batch, strict=True):
                     perturbed.enter_context(perturb(each, values, protocol=protocol))
-                if len(envs) == 1:
-                    returns[start] = _episode_return(model, envs[0], seeds[0], deterministic)
-                else:
-                    returns[start : start + len(batch)] = _lockstep_returns(
-                        model, batch_envs, seeds, deterministic
-                    )
+                returns[start : start + len(batch)] = _lockstep_returns(
+                    model, batch_envs, seeds, deterministic
+                )
     return returns.reshape(*grid.shape, n_eval_episodes)
 
 

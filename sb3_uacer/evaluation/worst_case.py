@@ -40,6 +40,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_uacer.adversarial.callbacks import PhaseCallback
 from sb3_uacer.common.checks import check_count
+from sb3_uacer.common.registry import class_path
 from sb3_uacer.common.seeding import seeded_global_rngs
 from sb3_uacer.common.vec_normalize import normalized_observation
 from sb3_uacer.envs import AdversarialEnv, AdversaryView, ProtagonistView
@@ -241,7 +242,7 @@ def worst_case_evaluation(
         def make_adversary(env: AdversaryView) -> OffPolicyAlgorithm:
             return default_adversary(env, adversary_seed, device)
 
-        attacker = attacker or (_class_path(UACERSAC), PAPER_ADVERSARY)
+        attacker = attacker or (class_path(UACERSAC), PAPER_ADVERSARY)
     with seeded_global_rngs(adversary_seed, protagonist.device):
         adversary = train_worst_case_adversary(
             protagonist,
@@ -255,7 +256,7 @@ def worst_case_evaluation(
         result = _returns_against(
             protagonist, task, adversary, n_eval_episodes, deterministic, seed, **task_overrides
         )
-    name, settings = attacker or (_class_path(adversary), {})
+    name, settings = attacker or (class_path(adversary), {})
     protocol = WorstCaseProtocol(
         name,
         copy.deepcopy(settings),
@@ -266,8 +267,3 @@ def worst_case_evaluation(
         seed,
     )
     return EvaluationResult(result.mean_return, result.std_return, result.n_episodes, protocol), adversary
-
-
-def _class_path(obj: object) -> str:
-    cls = obj if isinstance(obj, type) else type(obj)
-    return f"{cls.__module__}:{cls.__qualname__}"

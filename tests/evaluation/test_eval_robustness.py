@@ -372,7 +372,7 @@ def test_every_grid_point_is_visited_with_its_physics_inside_the_episode(pendulu
         def predict(self, observation, state=None, episode_start=None, deterministic=False):
             mass, length, _ = _physics(env)
             seen.append((mass, length))
-            return np.zeros(1, dtype=np.float32), None
+            return np.zeros((len(observation), 1), dtype=np.float32), None  # a batch, as SB3's predict
 
     nominal = _physics(env)
     evaluate_robustness(PhysicsProbe(), env, grid, n_eval_episodes=1)
