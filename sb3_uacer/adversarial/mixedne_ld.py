@@ -62,7 +62,7 @@ import torch as th
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.sac.policies import Actor
 
-from sb3_uacer.adversarial.methods import METHODS, AdversarialMethod, AgentName, Phase
+from sb3_uacer.adversarial.methods import METHODS, AgentName, Phase, PlainSAC
 from sb3_uacer.adversarial.sgld import PreconditionedSGLD
 from sb3_uacer.common.checks import is_number
 from sb3_uacer.common.registry import check_choice
@@ -286,7 +286,7 @@ def q_function_of(model: OffPolicyAlgorithm) -> QFunction:
     return minimum
 
 
-class MixedNELD(AdversarialMethod):
+class MixedNELD(PlainSAC):
     """The ``mixedne-ld`` method: one agent, its adversary actor on during its training phases.
 
     Each iteration the agent learns for ``episodes_per_agent`` episodes on the zero-force view (the
@@ -305,7 +305,6 @@ class MixedNELD(AdversarialMethod):
     """
 
     name = "mixedne-ld"
-    needs_adversary = False
     legacy_kwargs: ClassVar[dict[str, Any]] = {"target_mix": "adversary"}
 
     def __init__(
@@ -349,9 +348,6 @@ class MixedNELD(AdversarialMethod):
             trainer.protagonist_view.shared_env.max_force if bound is None else bound
         )
         actor.q_function = q_function_of(trainer.protagonist)
-
-    def phases(self, trainer: AdversarialTrainer, iteration: int) -> list[Phase]:
-        return [Phase("protagonist", trainer.episodes_per_agent)]
 
     def on_phase_start(self, trainer: AdversarialTrainer, phase: Phase, iteration: int) -> None:
         self._actor(trainer).adversary_active = True
