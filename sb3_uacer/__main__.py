@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import shutil
 import sys
 import time
@@ -20,13 +22,15 @@ import torch as th
 import yaml
 
 from sb3_uacer import experiment, report, sweep, video
-from sb3_uacer.common.allocator import keep_freed_memory
-from sb3_uacer.common.files import write_atomic
+from sb3_uacer.common.files import write_atomic, zip_members
+from sb3_uacer.common.process import tune_process
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation import RobustnessEvalCallback, worst_case
 
 Command = Callable[[argparse.Namespace], int]
 """A command: its parsed arguments to its exit status."""
+INTERRUPTIBLE = ("worst-case", "report")
+"""The commands whose Ctrl-C is one line and exit status 130: each file they write is whole or not written."""
 Arguments = Callable[[argparse.ArgumentParser], None]
 """What adds a command's arguments to its parser."""
 
@@ -55,21 +59,8 @@ QUICKSTART_CONFIG = {
 """UACER on QARL on the cheap adversarial Pendulum: small networks, 20 iterations of 1 episode per agent."""
 
 
-def _at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = minimum - 1
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
-        return value
-
-    return parse
-
-
+_at_least = experiment.at_least
+"""An argparse type: an integer >= its minimum (the video and sweep commands' too)."""
 _count = _at_least(1)
 """Iterations, episodes, threads."""
 _seed = _at_least(0)
@@ -103,6 +94,7 @@ def _threads_argument(parser: argparse.ArgumentParser) -> None:
 
 def quickstart(args: argparse.Namespace) -> Path:
     """Train UACER on QARL on Pendulum, evaluate its robustness, write figures and tables; return the folder."""
+    experiment.check_output_folder(args.out)  # a ConfigError before anything is written
     th.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     config = args.out / "config.yml"
@@ -140,8 +132,26 @@ def quickstart(args: argparse.Namespace) -> Path:
 
 
 def _quickstart_command(args: argparse.Namespace) -> int:
-    quickstart(args)
+    try:
+        quickstart(args)
+    except experiment.ConfigError as error:
+        args.parser.exit(2, f"error: {error}\n")
     return 0
+
+
+class _QuickStartOption(argparse.Action):
+    """A quick-start option (stored as usual) that records its spelling in ``quick_start_options``: one
+    given before a command would be dropped (the command's own defaults replace it), so it is refused."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        namespace.quick_start_options = [*getattr(namespace, "quick_start_options", []), option_string]
 
 
 def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -220,8 +230,18 @@ def _add_worst_case_arguments(parser: argparse.ArgumentParser) -> None:
     _iterations_argument(
         parser, "-M", "--iterations", default=10, help="adversary training iterations (M; default 10)"
     )
-    parser.add_argument("--episodes-per-iteration", type=_count, default=5)
-    parser.add_argument("--eval-episodes", type=_count, default=20)
+    parser.add_argument(
+        "--episodes-per-iteration",
+        type=_count,
+        default=5,
+        help="adversary training episodes per iteration (default 5)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=_count,
+        default=20,
+        help="evaluation episodes against the adversary (default 20)",
+    )
     parser.add_argument(
         "--adversary",
         choices=["paper", "run"],
@@ -243,7 +263,8 @@ def _worst_case_command(args: argparse.Namespace) -> int:
     th.set_num_threads(args.threads)
     try:
         meta, protagonist, _ = video.load_run(args.run_dir, adversary=False, device=args.device)
-    except FileNotFoundError as error:
+        experiment.check_output_folder(args.run_dir)  # before the attack: worst_case.json goes there
+    except (FileNotFoundError, ValueError) as error:  # ValueError: a broken run folder (a ConfigError too)
         args.parser.exit(2, f"error: {error}\n")
     config = meta["config"]
     seed = meta["seed"] if args.seed is None else args.seed
@@ -263,14 +284,50 @@ def _worst_case_command(args: argparse.Namespace) -> int:
         device=args.device,
         attacker=attacker,
     )
-    write_atomic(args.run_dir / "worst_case.json", json.dumps(result.to_dict(), indent=2) + "\n")
+    attacked = zip_members(args.run_dir / "protagonist.zip")  # the report checks it is still the run's
+    payload = {**result.to_dict(), "protagonist_zip_members": attacked}
+    write_atomic(args.run_dir / "worst_case.json", json.dumps(payload, indent=2) + "\n")
     print(
         f"worst-case return {result.mean_return:.1f} +/- {result.std_return:.1f}: {args.run_dir / 'worst_case.json'}"
     )
     return 0
 
 
+SEED_FOLDER = re.compile(r"seed_\d+")
+
+
+def _runs_folder_above(runs_dir: Path) -> Path | None:
+    """The folder that ``runs_dir`` lies in, if it holds no ``<task>/<method>/seed_<n>/`` but is itself a
+    task, method or seed folder of one (seed_<n> folders, or robustness.npz, at the level that says so)."""
+
+    def seeds(pattern: str) -> bool:
+        return any(SEED_FOLDER.fullmatch(path.name) and path.is_dir() for path in runs_dir.glob(pattern))
+
+    if seeds("*/*/seed_*"):
+        return None
+    if SEED_FOLDER.fullmatch(runs_dir.absolute().name) or (runs_dir / "robustness.npz").is_file():
+        levels = 3
+    elif seeds("seed_*"):
+        levels = 2
+    elif seeds("*/seed_*"):
+        levels = 1
+    else:
+        return None
+    given = Path(os.path.normpath(runs_dir))  # as typed where it is deep enough: logs/Pendulum -> logs
+    return (given if len(given.parts) > levels else given.absolute()).parents[levels - 1]
+
+
 def _report_command(args: argparse.Namespace) -> int:
+    if args.runs_dir.is_dir():  # else report.run_command says so
+        above = _runs_folder_above(args.runs_dir)
+        if above is not None:
+            args.parser.exit(
+                2, f"error: RUNS_DIR must hold <task>/<method>/seed_<n>/; did you mean {above}?\n"
+            )
+        try:
+            experiment.check_output_folder(args.out_dir or args.runs_dir / "report")
+        except experiment.ConfigError as error:
+            args.parser.exit(2, f"error: -o/--out-dir: {error}\n")
     report.run_command(args)
     return 0
 
@@ -291,15 +348,28 @@ def build_parser() -> argparse.ArgumentParser:
         dest="n_iterations",
         type=_count,
         default=20,
+        action=_QuickStartOption,
         help="(default 20)",
     )
-    quick.add_argument("--seed", type=_seed, default=0)
+    quick.add_argument("--seed", type=_seed, default=0, action=_QuickStartOption)
     quick.add_argument(
-        "--threads", type=_count, default=1, help="torch CPU threads (1 is fastest for small nets)"
+        "--threads",
+        type=_count,
+        default=1,
+        action=_QuickStartOption,
+        help="torch CPU threads (1 is fastest for small nets)",
     )
-    quick.add_argument("--device", default="auto", type=_device, help="cpu, cuda or auto")
-    quick.add_argument("--out", type=Path, default=Path("runs/quickstart"), help="the folder for everything")
-    parser.set_defaults(run=_quickstart_command, parser=parser)
+    quick.add_argument(
+        "--device", default="auto", type=_device, action=_QuickStartOption, help="cpu, cuda or auto"
+    )
+    quick.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/quickstart"),
+        action=_QuickStartOption,
+        help="the folder for everything",
+    )
+    parser.set_defaults(run=_quickstart_command, parser=parser, quick_start_options=[])
     commands = parser.add_subparsers(title="commands", metavar="COMMAND", dest="command")
 
     def command(
@@ -349,11 +419,30 @@ def main(argv: list[str] | None = None) -> int:
     """The console script ``sb3-uacer``: returns the exit status (0 on success)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is not None and args.quick_start_options:
+        option = args.quick_start_options[0]
+        where = (
+            f"put it after {args.command}"
+            if option in args.parser._option_string_actions  # the command's own spelling
+            else f"{args.command} has no {option} (python -m sb3_uacer {args.command} -h)"
+        )
+        parser.exit(2, f"error: {option} before the command applies to the quick start only: {where}\n")
     try:
-        keep_freed_memory()
+        tune_process()
     except ValueError as error:  # a bad SB3_UACER_MALLOC
         parser.exit(2, f"error: {error}\n")
-    return args.run(args)
+    try:
+        return args.run(args)
+    except OSError as error:  # a folder that cannot be written after all, a full disk: not a traceback
+        command_parser: argparse.ArgumentParser = args.parser
+        command_parser.exit(2, f"error: {experiment.os_error_text(error)}\n")
+    except KeyboardInterrupt:
+        if args.command not in INTERRUPTIBLE:  # the quick start and train unwind their runs themselves
+            raise
+        print(
+            f"interrupted: {args.command} stopped (a file it writes is whole or not written)", file=sys.stderr
+        )
+        return 130
 
 
 if __name__ == "__main__":

@@ -24,12 +24,13 @@ A run writes ``LOG_FOLDER/<task>/<label>/seed_<n>/``: ``config.json`` (what was 
 ``robustness.npz``, ``checkpoint/`` (every ``checkpoint_every`` iterations), ``logs/`` (csv and
 tensorboard per agent) and the final ``protagonist.zip`` / ``adversary.zip``: the layout
 ``sb3_uacer.evaluation.report`` reads.
-Files are read with ``yaml.safe_load`` and the zoo's policy_kwargs strings with ``ast``; nothing in a
-config is evaluated.
+Files are read with ``yaml.safe_load``'s loader (a key given twice in one mapping is refused) and the
+zoo's policy_kwargs strings with ``ast``; nothing in a config is evaluated.
 """
 
 from __future__ import annotations
 
+import argparse
 import ast
 import copy
 import inspect
@@ -38,6 +39,7 @@ import os
 import re
 import shlex
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -50,11 +52,11 @@ from stable_baselines3 import SAC
 from sb3_uacer.adversarial import METHODS, AdversarialMethod, AdversarialTrainer, CheckpointEveryIterations
 from sb3_uacer.adversarial.methods import AgentName, HasPolicyKwargs
 from sb3_uacer.adversarial.trainer import LATEST, latest_checkpoint
-from sb3_uacer.common.checks import is_integer, is_number
+from sb3_uacer.common.checks import check_count, is_integer, is_number
 from sb3_uacer.common.files import exclusive_lock, publish, write_atomic
 from sb3_uacer.common.observation_temperature import observation_temperature_kwargs
 from sb3_uacer.common.policies import ActorChoicePolicy
-from sb3_uacer.config_files import find_config
+from sb3_uacer.config_files import ConfigLoader, find_config, read_yaml
 from sb3_uacer.envs import (
     PROTOCOLS,
     TASKS,
@@ -66,6 +68,7 @@ from sb3_uacer.envs import (
 )
 from sb3_uacer.envs.temperature import TemperatureEnv
 from sb3_uacer.evaluation import RobustnessEvalCallback
+from sb3_uacer.evaluation.worst_case import ADVERSARY_SEED_OFFSET
 from sb3_uacer.uacer_sac import UACERSAC
 
 ALGOS: dict[str, type[SAC]] = {"uacer_sac": UACERSAC, "sac": SAC}
@@ -96,6 +99,14 @@ EVALUATION_KEYS: dict[str, type | tuple[type, ...]] = {
     "episode_seeds": str,
 }
 AGENTS: tuple[AgentName, ...] = ("protagonist", "adversary")
+TRAINING_ADVERSARY_SEED_OFFSET = 10_000
+"""A run's adversary is seeded with the run's seed plus this, its worst-case attacker with the seed plus
+``worst_case.ADVERSARY_SEED_OFFSET``: a run's protagonist, adversary and attacker draw apart."""
+AGENT_COUNTS = {"batch_size": 1, "buffer_size": 1, "learning_starts": 0}
+"""The agents' integer settings with their least values, which SB3 does not check (a batch of 0 trains
+on NaN losses)."""
+AGENT_FRACTIONS = ("tau", "gamma")
+"""The agents' settings that are numbers in [0, 1] (SB3 checks neither)."""
 RUN_ARGUMENTS = ("policy", "env", "seed", "device")
 """The algorithm's arguments that the run sets (``--seed``, ``--device``), not its config."""
 TORCH_NN = ("nn", "th.nn", "torch.nn")
@@ -159,7 +170,7 @@ def _check_types(where: str, entry: dict[str, Any], allowed: dict[str, type | tu
             raise ConfigError(f"{where}: {key} must be {name}, got {value!r}")
 
 
-class _ParamLoader(yaml.SafeLoader):
+class _ParamLoader(ConfigLoader):
     """YAML with YAML 1.2's floats (``1e-3`` is a number, not the string YAML 1.1 makes of it)."""
 
 
@@ -185,7 +196,7 @@ def param_value(key: str, raw: str, source: str = "-params") -> Any:
     except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
         pass
     try:
-        value = yaml.load(raw, Loader=_ParamLoader)  # _ParamLoader is a SafeLoader
+        value = yaml.load(raw, Loader=_ParamLoader)  # _ParamLoader is a SafeLoader (ConfigLoader)
     except yaml.YAMLError as error:
         problem = " ".join(str(error).split())
         raise ConfigError(
@@ -307,16 +318,75 @@ def task_name(name: str) -> str:
     return folded.get(name.replace("-", "").replace("_", "").lower(), name)
 
 
-def check_device(device: str) -> str:
-    """``device`` if it is ``"auto"`` or a torch device (``"cpu"``, ``"cuda:1"``, ...), else a ConfigError."""
-    if device != "auto":
-        try:
-            th.device(device)
-        except (RuntimeError, TypeError):
+def check_device(device: str, present: bool = True) -> str:
+    """``device`` if it is ``"auto"`` or a torch device (``"cpu"``, ``"cuda:1"``, ...), else a ConfigError.
+
+    With ``present`` a CUDA device must also be one this machine has: SB3 would run on the CPU instead,
+    saying nothing (``"auto"`` is the way to take a GPU where there is one).
+    """
+    if device == "auto":
+        return device
+    try:
+        parsed = th.device(device)
+    except (RuntimeError, TypeError):
+        raise ConfigError(
+            f"device must be 'auto' or a torch device such as 'cpu', 'cuda' or 'cuda:0', got {device!r}"
+        ) from None
+    if present and parsed.type == "cuda":
+        if not th.cuda.is_available():
             raise ConfigError(
-                f"device must be 'auto' or a torch device such as 'cpu', 'cuda' or 'cuda:0', got {device!r}"
-            ) from None
+                f"device {device!r}: torch sees no CUDA GPU here (torch.cuda.is_available() is False); "
+                "use 'cpu', or 'auto' for a GPU where there is one"
+            )
+        if parsed.index is not None and parsed.index >= th.cuda.device_count():
+            raise ConfigError(
+                f"device {device!r}: torch sees {th.cuda.device_count()} CUDA GPU(s) here, "
+                f"cuda:0 to cuda:{th.cuda.device_count() - 1}"
+            )
     return device
+
+
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+def check_output_folder(folder: str | os.PathLike[str]) -> Path:
+    """``folder``, where a command will write, checked before any work: a folder, or absent with a folder
+    as its nearest existing parent (it can be made), in which a file can be written (a temporary file is
+    made there and removed); else a ConfigError naming the path and why. Nothing is left behind."""
+    folder = Path(folder)
+    existing = next(path for path in (folder, *folder.parents) if path.exists())  # "." or "/" at last
+    if not existing.is_dir():
+        raise ConfigError(
+            f"{folder}: {'not a folder' if existing == folder else f'{existing} is not a folder'}"
+        )
+    try:
+        descriptor, probe = tempfile.mkstemp(dir=existing, prefix=".write-test-")
+    except OSError as error:
+        where = "it" if existing == folder else existing
+        raise ConfigError(f"{folder}: cannot write files in {where}: {error.strerror or error}") from None
+    os.close(descriptor)
+    os.unlink(probe)
+    return folder
+
+
+def os_error_text(error: OSError) -> str:
+    """An OSError as ``<path>: <reason>`` (the paths it names, and the system's words), else its text."""
+    if error.filename is None or not error.strerror:
+        return str(error)
+    paths = f"{error.filename}" + (f" -> {error.filename2}" if error.filename2 is not None else "")
+    return f"{paths}: {error.strerror}"
 
 
 def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict[str, Any]:
@@ -327,9 +397,13 @@ def load_config(path: str | Path, task: str, params: Sequence[str] = ()) -> dict
     path = find_config(path)
     task = task_name(task)
     try:
-        document = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
+        document = read_yaml(path)
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read the config: {os_error_text(error)}") from None
+    except yaml.YAMLError as error:
         raise ConfigError(f"{path}: cannot read the config: {error}") from None
+    if document is None:
+        raise ConfigError(f"{path}: the file is empty; expected a mapping of task names to settings")
     if not isinstance(document, dict):
         raise ConfigError(
             f"{path}: expected a mapping of task names to settings, got {type(document).__name__}"
@@ -430,6 +504,7 @@ def _check_agent(config: dict[str, Any], method: HasPolicyKwargs, agent: AgentNa
             )
         if isinstance(value, str) and is_number(parameters[key].default):
             raise ConfigError(f"{where}: {agent}.{key} must be a number, got {value!r}")
+    _check_agent_values(where, agent, settings)
     policy_kwargs = settings.get("policy_kwargs", {})
     if not isinstance(policy_kwargs, dict):
         raise ConfigError(f"{where}: {agent}.policy_kwargs must be {ZOO_MAPPING}, got {policy_kwargs!r}")
@@ -448,6 +523,27 @@ def _check_agent(config: dict[str, Any], method: HasPolicyKwargs, agent: AgentNa
             raise ConfigError(
                 f"{where} {agent}.policy_kwargs: unknown key {unknown[0]!r}; allowed: {', '.join(allowed)}"
             )
+
+
+def _check_agent_values(where: str, agent: AgentName, settings: dict[str, Any]) -> None:
+    """The ranges of the settings SB3 takes unchecked: ``AGENT_COUNTS``, ``AGENT_FRACTIONS`` and
+    ``gradient_steps`` (>= 1, or SB3's -1: as many as the rollout's environment steps)."""
+    try:
+        for key, minimum in AGENT_COUNTS.items():
+            if key in settings:
+                check_count(f"{agent}.{key}", settings[key], minimum)
+    except ValueError as error:
+        raise ConfigError(f"{where}: {error}") from None
+    steps = settings.get("gradient_steps", 1)
+    if not (is_integer(steps) and (steps >= 1 or steps == -1)):
+        raise ConfigError(
+            f"{where}: {agent}.gradient_steps must be an integer >= 1, or -1 (as many as the rollout's "
+            f"steps), got {steps!r}"
+        )
+    for key in AGENT_FRACTIONS:
+        value = settings.get(key, 0.0)
+        if not (is_number(value) and 0 <= value <= 1):
+            raise ConfigError(f"{where}: {agent}.{key} must be a number in [0, 1], got {value!r}")
 
 
 def task_env(task: str, config: dict[str, Any]) -> Callable[[], AdversarialEnv]:
@@ -580,7 +676,7 @@ def worst_case_adversary(
 
     def make(env: AdversaryView) -> Any:
         policy, kwargs = agent_policy(algo, AdversarialMethod, "adversary", settings)
-        return algo(policy, env, seed=seed + 20_000, device=device, **kwargs)
+        return algo(policy, env, seed=seed + ADVERSARY_SEED_OFFSET, device=device, **kwargs)
 
     return make
 
@@ -619,7 +715,9 @@ def build_trainer(
     adversary = None
     if method.needs_adversary:
         adversary_env = AdversaryView(task_env(task, config))
-        adversary = _make_agent(config, algo, method, "adversary", adversary_env, seed + 10_000, device)
+        adversary = _make_agent(
+            config, algo, method, "adversary", adversary_env, seed + TRAINING_ADVERSARY_SEED_OFFSET, device
+        )
     return AdversarialTrainer(
         protagonist,
         adversary,
@@ -643,7 +741,8 @@ def _checkpoint_at(root: Path, iteration: int) -> Path | None:
 
 def _linked(source: Path, link: Path) -> bool:
     """Hard-link ``source`` as ``link``: the final models are the last checkpoint's files, not a second
-    copy (~25 MB per paper run); False where the filesystem has no hard links."""
+    copy (~26 MB for a paper run of two K = 5 agents, 12.9 MB per zip: benchmarks/checkpoint_cost.md);
+    False where the filesystem has no hard links."""
     try:
         os.link(source, link)
     except OSError:
@@ -664,10 +763,11 @@ def train(
 ) -> tuple[AdversarialTrainer, Path]:
     """Build (or resume) the run of ``task`` in ``config_path`` and train it; returns the trainer and folder."""
     task = task_name(task)
+    check_device(device)  # a CUDA device that is not here: SB3 would train on the CPU, silently
     config = load_config(config_path, task, list(params))
     if n_iterations is not None:
         config["n_iterations"] = n_iterations
-    folder = run_folder(log_folder, task, config, seed)
+    folder = check_output_folder(run_folder(log_folder, task, config, seed))
     checkpoint = folder / "checkpoint"
     callbacks = _callbacks(task, config, folder, seed)
     options: dict[str, Any] = dict(callbacks=callbacks, log_folder=folder / "logs", progress_bar=progress_bar)

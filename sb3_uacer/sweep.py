@@ -1,6 +1,7 @@
 """``python -m sb3_uacer sweep --config STUDY.yml``: every run of a study in parallel, then the report.
 
-A study file (YAML, read with ``yaml.safe_load``) names the runs: one per config, task and seed::
+A study file (YAML, read with ``yaml.safe_load``'s loader, which also refuses a key given twice) names
+the runs: one per config, task and seed::
 
     output: runs/study             # required: the log folder of every run (<output>/<task>/<label>/seed_<n>/)
     configs: [zoo_configs/adversarial/sac.yml, zoo_configs/adversarial/qarl_uacer.yml]  # required
@@ -27,7 +28,9 @@ Relative paths (output, configs, report) are relative to the current folder, as 
 not to the study file's folder. What can be checked without building a run is checked before the first
 run starts: the keys and their types, the seeds and the device, every config with every task and the
 params (``experiment.load_config``: the keys of the config, of its agents and of their policy_kwargs,
-and the method_kwargs, which the method's constructor checks), and that no two runs share a folder.
+and the method_kwargs, which the method's constructor checks), that no two runs share a folder, that
+the output and report folders can be written, and that every run evaluates alike (the report puts
+robustness records of one evaluation protocol only in its tables).
 What needs a run's env or agents built (the values of env_kwargs, of the agents' settings, of the
 policy_kwargs of SB3's SAC with QARL or MixedNE-LD) fails at run time, in that run's sweep.log.
 
@@ -40,8 +43,10 @@ emptied, but for its sweep.log, and started again: running the sweep again compl
 failed runs. A run that another process trains (a second sweep on the folder) fails, untouched
 (``experiment.run_lock``). A folder whose checkpoint is gone but that
 holds final models is never emptied: with a record that reached n_iterations it is finished (so a
-finished run's ``checkpoint/``, most of its disk, ~77 GB over the paper's study by estimate, may be
-removed), otherwise its resume fails and says so.
+finished run's ``checkpoint/``, most of its disk, may be removed: ~77 GB over the paper's study by
+estimate, 67 GB of replay segments, every transition once at (2 x obs + action + 3) float32 per row,
+and 10 GB of models, 4 bytes per parameter for the policy and Adam's two moments; see
+benchmarks/study_paper.md), otherwise its resume fails and says so.
 
 Ctrl-C or SIGTERM (a scheduler) stops a local sweep with exit status 130 and its runs' processes with
 it: each unwinds (a checkpoint or final model being written is discarded, the previous checkpoint
@@ -57,13 +62,15 @@ On a cluster the output folder and the configs must be on a filesystem every nod
 and sb3-uacer must be installed on every node (``pip install 'sb3-uacer[ray]'``).
 
 At the end the report (``sb3_uacer.evaluation.report``: figures and tables) is written over the study's
-finished runs; the exit status is 1 when a run failed.
+finished runs; the exit status is 1 when a run failed or the report could not be written (the summary
+says why).
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
+import math
 import multiprocessing
 import os
 import re
@@ -75,7 +82,6 @@ import tempfile
 import threading
 import time
 import traceback
-import zipfile
 from collections import Counter
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stderr, redirect_stdout
@@ -91,8 +97,9 @@ from tqdm import tqdm
 
 from sb3_uacer import experiment
 from sb3_uacer.adversarial.trainer import LATEST, latest_checkpoint
-from sb3_uacer.common.allocator import keep_freed_memory
-from sb3_uacer.config_files import find_config
+from sb3_uacer.common.files import zip_members
+from sb3_uacer.common.process import tune_process
+from sb3_uacer.config_files import find_config, read_yaml
 from sb3_uacer.envs import TASKS
 from sb3_uacer.evaluation.robustness import load_robustness_record
 
@@ -118,6 +125,14 @@ STUDY_KEYS: dict[str, type] = {
     "report": str,
 }
 REQUIRED = ("output", "configs", "tasks", "seeds")
+RECORD_PROTOCOL: dict[str, Any] = {
+    "n_eval_episodes": 1,
+    "deterministic": False,
+    "protocol": "physical",
+    "episode_seeds": "fixed",
+}
+"""The evaluation settings, with their defaults, that every robustness record of a report must share
+(``sb3_uacer.evaluation.report.check_protocols``)."""
 Action = Literal["start", "restart", "resume", "skip"]
 
 
@@ -162,6 +177,7 @@ class Study:
     runs: tuple[Run, ...]
     workers: int | None = None
     threads_per_run: int | None = None
+    device: str = "auto"
 
     def resources(
         self, workers: int | None = None, threads: int | None = None, ray: bool = False
@@ -181,6 +197,7 @@ class SweepResult:
     skipped: list[Run] = field(default_factory=list)
     failed: dict[Run, str] = field(default_factory=dict)
     report: Report | None = None
+    report_error: str | None = None
 
 
 def available_cores() -> int:
@@ -239,9 +256,15 @@ def load_study(path: str | Path) -> Study:
     """Read and check the study file ``path`` and every run it names, before anything runs."""
     path = find_config(path)
     try:
-        document = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
+        document = read_yaml(path)
+    except OSError as error:
+        raise StudyError(f"{path}: cannot read the study: {experiment.os_error_text(error)}") from None
+    except yaml.YAMLError as error:
         raise StudyError(f"{path}: cannot read the study: {error}") from None
+    if document is None:
+        raise StudyError(
+            f"{path}: the file is empty; expected a mapping of study keys ({', '.join(STUDY_KEYS)})"
+        )
     if not isinstance(document, dict):
         raise StudyError(f"{path}: expected a mapping of study keys, got {type(document).__name__}")
     allowed = ", ".join(STUDY_KEYS)
@@ -287,12 +310,19 @@ def load_study(path: str | Path) -> Study:
     variants = _variants(path, document)
 
     output = Path(document["output"]).absolute()
-    try:
-        device = experiment.check_device(document.get("device", "auto"))
+    report_dir = Path(document["report"]).absolute() if "report" in document else output / "report"
+    try:  # that this machine has the GPU: run_command's check, of a local sweep (Ray's nodes may have one)
+        device = experiment.check_device(document.get("device", "auto"), present=False)
     except experiment.ConfigError as error:
         raise StudyError(f"{path}: {error}") from None
+    for key, folder in (("output", output), ("report", report_dir)):
+        try:
+            experiment.check_output_folder(folder)
+        except experiment.ConfigError as error:
+            raise StudyError(f"{path}: {key}: {error}") from None
     runs: list[Run] = []
     owners: dict[Path, str] = {}
+    evaluations: list[tuple[str, dict[str, Any]]] = []  # the first run's
     for config_path in configs:
         for task in tasks:
             for variant, variant_params in variants.items():
@@ -310,6 +340,7 @@ def load_study(path: str | Path) -> Study:
                     ) from None
                 n_iterations = document.get("n_iterations", config["n_iterations"])
                 owner = str(config_path) + (f" (variant {variant})" if variant else "")
+                _check_evaluation(path, evaluations, f"{owner} [{task}]", config)
                 for seed in seeds:
                     folder = experiment.run_folder(output, task, config, seed)
                     if folder in owners:
@@ -322,19 +353,35 @@ def load_study(path: str | Path) -> Study:
                         Run(config_path, task, seed, n_iterations, run_params, output, folder, device)
                     )
 
-    report_dir = Path(document["report"]).absolute() if "report" in document else output / "report"
     return Study(
-        path, output, report_dir, tuple(runs), document.get("workers"), document.get("threads_per_run")
+        path,
+        output,
+        report_dir,
+        tuple(runs),
+        document.get("workers"),
+        document.get("threads_per_run"),
+        device,
     )
 
 
-def _zip_members(path: Path) -> list[tuple[str, int, int]] | None:
-    """The members of a zip file (name, CRC-32, size) from its central directory; None if unreadable."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return sorted((info.filename, info.CRC, info.file_size) for info in archive.infolist())
-    except (OSError, zipfile.BadZipFile):
-        return None
+def _check_evaluation(
+    path: Path, seen: list[tuple[str, dict[str, Any]]], owner: str, config: dict[str, Any]
+) -> None:
+    """Refuse a run that evaluates otherwise than the study's first (``RECORD_PROTOCOL``): the report
+    would refuse to put their records in one table, after the training; ``seen`` holds the first."""
+    settings = {key: config["evaluation"].get(key, default) for key, default in RECORD_PROTOCOL.items()}
+    if not seen:
+        seen.append((owner, settings))
+    first, expected = seen[0]
+    differences = [
+        f"{key} {expected[key]!r} vs {settings[key]!r}" for key in settings if settings[key] != expected[key]
+    ]
+    if differences:
+        raise StudyError(
+            f"{path}: {first} and {owner} evaluate differently ({'; '.join(differences)}): the report "
+            "puts robustness records of one evaluation protocol only in its tables; give every config "
+            "the same evaluation settings, or run them in separate studies"
+        )
 
 
 def plan(run: Run) -> tuple[Action, int]:
@@ -364,8 +411,8 @@ def plan(run: Run) -> tuple[Action, int]:
     except (OSError, ValueError, KeyError, TypeError):
         return "resume", 0  # the resume fails and reports what is wrong; nothing is removed
     if iteration >= run.n_iterations and all(
-        (final := _zip_members(run.folder / f"{agent}.zip")) is not None
-        and final == _zip_members(checkpoint / f"{agent}.zip")
+        (final := zip_members(run.folder / f"{agent}.zip")) is not None
+        and final == zip_members(checkpoint / f"{agent}.zip")
         for agent in agents
     ):
         return "skip", iteration
@@ -411,14 +458,14 @@ def _already_stopping(signum: int, frame: object) -> None:
 def train_run(run: Run, threads: int) -> str | None:
     """Train ``run`` in this process with its output in its ``sweep.log``; None, or its error in a line.
 
-    The process's torch threads and glibc's malloc (``keep_freed_memory``) are set first.
+    The process's torch threads and the command line's settings (``tune_process``) are set first.
 
     The plan is made again here, at run time, so a retried or late-scheduled run does what its folder
     now needs, and under the run's lock (:func:`experiment.run_lock`): a run that another process
     trains (a second sweep on the folder, a run left behind by a killed one) fails, untouched.
     """
     th.set_num_threads(threads)
-    keep_freed_memory()
+    tune_process()
     try:
         with experiment.run_lock(run.folder):
             return _train_planned(run, threads)
@@ -675,7 +722,12 @@ def write_report(study: Study, runs: list[Run]) -> Report:
             link = Path(tree) / run.name
             link.parent.mkdir(parents=True, exist_ok=True)
             link.symlink_to(run.folder, target_is_directory=True)
-        result = report(tree, study.report, title=f"Robustness report of {study.output} (study {study.path})")
+        try:
+            result = report(
+                tree, study.report, title=f"Robustness report of {study.output} (study {study.path})"
+            )
+        except ValueError as error:  # results of different protocols: named by their folders, not the links
+            raise ValueError(str(error).replace(tree, str(study.output))) from None
     result.notes = [note.replace(tree, str(study.output)) for note in result.notes]
     return result
 
@@ -716,7 +768,12 @@ def run_sweep(
             result.failed[run] = error
     finished = [run for run in study.runs if run not in result.failed]
     if finished:
-        result.report = write_report(study, finished)
+        try:  # the runs are done: a report that cannot be written must not lose their summary
+            result.report = write_report(study, finished)
+        except ValueError as error:
+            result.report_error = str(error)
+        except OSError as error:
+            result.report_error = experiment.os_error_text(error)
     return result
 
 
@@ -747,6 +804,9 @@ def print_summary(study: Study, result: SweepResult) -> None:
         for run, error in result.failed.items():
             print(f"| {run.name} | {error.replace('|', '/')} | {run.folder / LOG_FILE} |")
         print()
+    if result.report_error is not None:
+        print(f"no report: {result.report_error}")
+        return
     if result.report is None:
         print("no finished run: no report")
         return
@@ -764,9 +824,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-conf", "--config", dest="config", required=True, type=Path, help="the study file (YAML, see above)"
     )
-    parser.add_argument("--workers", type=int, default=None, help="runs at a time (overrides the study)")
     parser.add_argument(
-        "--threads-per-run", type=int, default=None, help="threads of each run (overrides the study)"
+        "--workers", type=experiment.at_least(1), default=None, help="runs at a time (overrides the study)"
+    )
+    parser.add_argument(
+        "--threads-per-run",
+        type=experiment.at_least(1),
+        default=None,
+        help="threads of each run (overrides the study)",
     )
     parser.add_argument(
         "--ray",
@@ -787,16 +852,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """The ``sweep`` command; returns the exit status: 0, 1 when a run failed, 130 when interrupted."""
+    """The ``sweep`` command; returns the exit status: 0, 1 when a run failed or the report could not be
+    written, 130 when interrupted."""
     parser = args.parser
-    for name in ("workers", "threads_per_run"):
-        if getattr(args, name) is not None and getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be >= 1")
-    if args.gpus_per_run < 0 or (args.gpus_per_run and args.ray is None):
-        parser.error("--gpus-per-run must be >= 0, and needs --ray")
+    if not (0 <= args.gpus_per_run < math.inf) or (args.gpus_per_run and args.ray is None):
+        parser.error(
+            f"--gpus-per-run must be a finite number >= 0, and needs --ray, got {args.gpus_per_run:g}"
+        )
     try:
         study = load_study(args.config)
-        if args.ray is not None:
+        if args.ray is None:  # the runs' device must be this machine's (on Ray: the nodes')
+            try:
+                experiment.check_device(study.device)
+            except experiment.ConfigError as error:
+                raise StudyError(f"{study.path}: {error}") from None
+        else:
             import_ray()
     except experiment.ConfigError as error:
         parser.exit(2, f"error: {error}\n")
@@ -816,7 +886,7 @@ def run_command(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     print_summary(study, result)
-    return 1 if result.failed else 0
+    return 1 if result.failed or result.report_error is not None else 0
 
 
 def main(argv: list[str] | None = None) -> int:

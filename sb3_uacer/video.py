@@ -25,10 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_uacer.adversarial import METHODS
 from sb3_uacer.common.checks import check_count, is_integer
-from sb3_uacer.envs import ROBUSTNESS_GRIDS, perturb
+from sb3_uacer.envs import ROBUSTNESS_GRIDS, TASKS, perturb
 from sb3_uacer.evaluation.video import NoOpenGLError, episode_frames, frame_renderer, write_video
-from sb3_uacer.experiment import ALGOS, task_env
+from sb3_uacer.experiment import ALGOS, at_least, check_output_folder, os_error_text, task_env
 
 
 @dataclass(frozen=True)
@@ -58,25 +59,97 @@ def parse_physics(assignments: Iterable[str]) -> dict[str, float]:
     return values
 
 
+def _read_meta(meta_path: Path) -> dict[str, Any]:
+    """A run's ``config.json``: a JSON object whose config is one, with an algo of ``ALGOS``; a ValueError
+    names the file, the key and what is allowed (``_check_meta`` checks the rest)."""
+    try:
+        meta = json.loads(meta_path.read_text())
+    except ValueError as error:  # also a file that is not text
+        raise ValueError(f"{meta_path}: not a run's config.json: not valid JSON ({error})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        got = meta.get("config") if isinstance(meta, dict) else meta
+        raise ValueError(
+            f"{meta_path}: not a run's config.json: expected a JSON object whose config is an object, "
+            f"got {'config ' if isinstance(meta, dict) else ''}{json.dumps(got)[:80]}"
+        )
+    _check_choice(meta_path, "config.algo", meta["config"].get("algo"), ALGOS)
+    return meta
+
+
+def _check_choice(meta_path: Path, key: str, value: Any, allowed: Iterable[str]) -> None:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{meta_path}: {key} must be one of {', '.join(sorted(allowed))}, got {value!r}")
+
+
+def _check_meta(meta_path: Path, meta: dict[str, Any]) -> None:
+    """What the commands use of a run's ``config.json`` besides its algo, in place (defaults filled)."""
+    config = meta["config"]
+    _check_choice(meta_path, "task", meta.get("task"), TASKS)
+    _check_choice(meta_path, "config.method", config.get("method"), METHODS)
+    try:
+        check_count("seed", meta.get("seed"), minimum=0)  # type: ignore[arg-type]  # checked here
+    except ValueError as error:
+        raise ValueError(f"{meta_path}: {error}") from None
+    for key in ("env_kwargs", "protagonist", "adversary"):
+        if not isinstance(config.setdefault(key, {}), dict):
+            raise ValueError(
+                f"{meta_path}: config.{key} must be an object, got {json.dumps(config[key])[:80]}"
+            )
+
+
+def _load_model(algo: Any, path: Path, device: str) -> Any:
+    try:
+        return algo.load(path, device=device)
+    except Exception as error:  # whatever a torn or foreign file makes SB3's load raise
+        problem = " ".join(f"{type(error).__name__}: {error}".split())
+        raise ValueError(f"{path}: cannot load it as a {algo.__name__} model ({problem[:300]})") from None
+
+
+def _check_spaces(meta_path: Path, meta: dict[str, Any], models: dict[str, Any]) -> None:
+    """Each model's observation and action spaces against the run's task: a model of another task or
+    method (QARL's observation has the temperature) fails here, not inside a rollout or the attack."""
+    env = task_env(meta["task"], meta["config"])()
+    task = f"the run's task ({meta['task']}, method {meta['config']['method']}, as {meta_path} says)"
+    try:
+        for name, model in models.items():
+            actions = env.protagonist_action_space if name == "protagonist" else env.adversary_action_space
+            for what, space in (("observation", env.observation_space), ("action", actions)):
+                shape = getattr(getattr(model, f"{what}_space", None), "shape", None)
+                if shape != space.shape:
+                    raise ValueError(
+                        f"{meta_path.parent / name}.zip: its {what}s have shape {shape}, but {task} has "
+                        f"{space.shape}: the model is not this run's"
+                    )
+    finally:
+        env.close()
+
+
 def load_run(
     run_dir: str | Path, adversary: bool = True, device: str = "cpu"
 ) -> tuple[dict[str, Any], Any, Any | None]:
-    """The run's ``config.json``, its final protagonist and, if asked for and trained, its final adversary."""
+    """The run's ``config.json``, its final protagonist and, if asked for and trained, its final adversary.
+
+    A missing file is a FileNotFoundError; a config.json that is not a run's, a model that does not load
+    or that is not of the run's task is a ValueError naming the file.
+    """
     run_dir = Path(run_dir)
     meta_path = run_dir / "config.json"
     if not meta_path.is_file():
         raise FileNotFoundError(f"{meta_path} not found: RUN_DIR must be a run folder written by training")
-    meta = json.loads(meta_path.read_text())
+    meta = _read_meta(meta_path)
     algo = ALGOS[meta["config"]["algo"]]
     protagonist_path = run_dir / "protagonist.zip"
     if not protagonist_path.is_file():
         raise FileNotFoundError(
             f"{protagonist_path} not found: the run has not finished (its checkpoint/ holds the latest iteration)"
         )
-    protagonist = algo.load(protagonist_path, device=device)
+    _check_meta(meta_path, meta)
+    models = {"protagonist": _load_model(algo, protagonist_path, device)}
     adversary_path = run_dir / "adversary.zip"
-    opponent = algo.load(adversary_path, device=device) if adversary and adversary_path.is_file() else None
-    return meta, protagonist, opponent
+    if adversary and adversary_path.is_file():
+        models["adversary"] = _load_model(algo, adversary_path, device)
+    _check_spaces(meta_path, meta, models)
+    return meta, models["protagonist"], models.get("adversary")
 
 
 def default_path(run_dir: str | Path, adversary: bool, physics: Mapping[str, float]) -> Path:
@@ -112,11 +185,12 @@ def make_video(
     if importlib.util.find_spec("PIL") is None:
         raise ImportError("the video command draws its frames with Pillow: pip install 'sb3-uacer[video]'")
     physics = dict(physics or {})
+    out = default_path(run_dir, adversary, physics) if out is None else Path(out)
+    check_output_folder(out.parent)  # before the rendering; a ConfigError (a ValueError)
     meta, protagonist, opponent = load_run(run_dir, adversary)
     if adversary and opponent is None:
         print(f"{run_dir} has no adversary.zip (method {meta['config']['method']!r}): no force is applied")
     env = task_env(meta["task"], meta["config"])()
-    out = default_path(run_dir, adversary, physics) if out is None else Path(out)
     label = " ".join(["no adversary"] * (opponent is None) + [f"{k}={v:g}" for k, v in physics.items()])
     returns: list[float] = []
     with ExitStack() as stack:
@@ -158,10 +232,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the task's robustness grid: "
         + "; ".join(f"{task} {grid.rows}, {grid.columns}" for task, grid in ROBUSTNESS_GRIDS.items()),
     )
-    parser.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
+    parser.add_argument("--seed", type=at_least(0), default=0, help="reset seed of the first episode")
     parser.add_argument("--max-steps", type=int, default=None, help="end each episode after this many steps")
-    parser.add_argument("--width", type=int, default=640)
-    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--width", type=at_least(1), default=640)
+    parser.add_argument("--height", type=at_least(1), default=480)
     parser.add_argument("--fps", type=float, default=None, help="default: the task's control rate")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the means")
     parser.set_defaults(parser=parser)
@@ -188,6 +262,8 @@ def run_command(args: argparse.Namespace) -> VideoResult:
         parser.exit(1, f"error: {error}\n")
     except (ValueError, FileNotFoundError) as error:
         parser.exit(2, f"error: {error}\n")
+    except OSError as error:  # a folder that cannot be written after all, a full disk
+        parser.exit(2, f"error: {os_error_text(error)}\n")
     returns = ", ".join(f"{value:.1f}" for value in result.returns)
     print(f"wrote {result.path}: {result.n_frames} frames at {result.fps:g} fps; episode returns {returns}")
     return result

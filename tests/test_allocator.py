@@ -103,9 +103,7 @@ def test_an_unknown_choice_is_refused(mallopt_calls: list, monkeypatch: pytest.M
 def test_the_command_line_and_each_sweep_run_set_it(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     called: list[str] = []
     for module in (cli, sweep):
-        monkeypatch.setattr(
-            module, "keep_freed_memory", lambda name=module.__name__: called.append(name) or True
-        )
+        monkeypatch.setattr(module, "tune_process", lambda name=module.__name__: called.append(name))
     monkeypatch.setattr(cli, "_train_command", lambda args: called.append("train") or 0)
     assert cli.main(["train", "--config", "c.yml", "--env", "Pendulum"]) == 0
     monkeypatch.setattr(sweep, "plan", lambda run: ("skip", 0))
@@ -122,3 +120,19 @@ def test_the_command_line_names_a_bad_choice(
         cli.main(["report", "no-such-folder"])
     assert stopped.value.code == 2
     assert "error: SB3_UACER_MALLOC must be 'keep' or 'default', got 'off'" in capsys.readouterr().err
+
+
+def test_tune_process_keeps_freed_memory_and_turns_off_torchs_distribution_checks(
+    mallopt_calls: list, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import torch
+    from torch.distributions import Distribution, Normal
+
+    from sb3_uacer.common.process import tune_process
+
+    monkeypatch.setattr(Distribution, "_validate_args", True)  # restored after the test
+    with pytest.raises(ValueError, match="Expected parameter loc"):
+        Normal(torch.tensor([float("nan")]), torch.tensor([1.0]))
+    tune_process()
+    assert len(mallopt_calls) == (3 if GLIBC else 0)
+    assert Normal(torch.tensor([float("nan")]), torch.tensor([1.0])).loc.isnan().all()  # no check

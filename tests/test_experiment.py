@@ -6,6 +6,7 @@ import re
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -68,6 +69,13 @@ def test_train_resume_worst_case_and_report(tmp_path: Path) -> None:
     cli("worst-case", str(run), "-M", "1", "--episodes-per-iteration", "1", "--eval-episodes", "2")
     written = json.loads((run / "worst_case.json").read_text())
     assert written["n_episodes"] == 2
+    attacked = [
+        [info.filename, info.CRC, info.file_size]
+        for info in zipfile.ZipFile(run / "protagonist.zip").infolist()
+    ]
+    assert sorted(written["protagonist_zip_members"]) == sorted(
+        attacked
+    )  # the report checks it is still the run's
     assert written["protocol"] == {
         "attacker": "sb3_uacer.uacer_sac.uacer_sac:UACERSAC",
         "attacker_settings": json.loads(json.dumps(PAPER_ADVERSARY)),

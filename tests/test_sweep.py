@@ -495,7 +495,7 @@ def test_a_live_run_is_locked_and_its_process_stops_when_the_sweep_is_killed(
     """A second sweep (or train) on a run that another sweep trains fails and leaves it alone; a sweep
     killed by SIGKILL (no chance to terminate its runs) takes its run's process with it."""
     with live_sweep(tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as (process, run, pid):
-        monkeypatch.setattr(sweep, "keep_freed_memory", lambda: None)  # this test process's malloc stays
+        monkeypatch.setattr(sweep, "tune_process", lambda: None)  # this test process's malloc stays
         error = sweep.train_run(run, threads=1)
         message = f"{run.folder} is being trained by another process (it holds {experiment.run_lock_file(run.folder)})"
         assert error is not None and error.startswith(f"RunInUse: {message}: one sweep or train")

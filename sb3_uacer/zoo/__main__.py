@@ -27,8 +27,8 @@ from collections.abc import Callable, Sequence
 import yaml
 
 from sb3_uacer import experiment
-from sb3_uacer.common.allocator import keep_freed_memory
 from sb3_uacer.common.optional import missing_extra
+from sb3_uacer.common.process import tune_process
 from sb3_uacer.config_files import find_config
 
 try:
@@ -112,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     args = parser.parse_args(argv)
     try:
-        keep_freed_memory()
+        tune_process()
     except ValueError as error:  # a bad SB3_UACER_MALLOC
         parser.exit(2, f"error: {error}\n")
     register()
@@ -121,6 +121,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     sys.argv = [f"{PROG} {args.script}", *_zoo_options(args.script, args.options)]
     try:
         SCRIPTS[args.script]()
+    except OSError as error:  # a log folder that is a file, a config that is not there, ...
+        parser.exit(2, f"error: {experiment.os_error_text(error)}\n")
+    except (ValueError, TypeError) as error:  # what the zoo raises for bad options or hyperparameters
+        parser.exit(2, f"error: {' '.join(f'{type(error).__name__}: {error}'.split())}\n")
     finally:
         sys.argv = saved_argv
 

@@ -275,7 +275,7 @@ def test_the_entry_point_sets_glibcs_malloc_before_the_script(monkeypatch: pytes
     import sb3_uacer.zoo.__main__ as entry
 
     called: list[str] = []
-    monkeypatch.setattr(entry, "keep_freed_memory", lambda: called.append("malloc") or True)
+    monkeypatch.setattr(entry, "tune_process", lambda: called.append("malloc"))
     monkeypatch.setitem(entry.SCRIPTS, "train", lambda: called.append("train"))
     main(["train"])
     assert called == ["malloc", "train"]
