@@ -293,7 +293,8 @@ def _worst_case_command(args: argparse.Namespace) -> int:
     return 0
 
 
-SEED_FOLDER = re.compile(r"seed_\d+")
+SEED_FOLDER = re.compile(r"seed_(0|[1-9][0-9]*)")
+"""A seed folder's name as the report reads it: no leading zeros."""
 
 
 def _runs_folder_above(runs_dir: Path) -> Path | None:
