@@ -27,7 +27,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import check_for_correct_spaces
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_uacer.common.checks import check_bool, check_count
 from sb3_uacer.common.files import write_atomic
@@ -529,8 +529,8 @@ class RobustnessEvalCallback(EventCallback):
     def _init_callback(self) -> None:
         _check_spaces(self.eval_env, self.model)
         training_env = self.model.get_env()
-        while isinstance(training_env, VecEnvWrapper):
-            training_env = training_env.venv
+        if training_env is not None:
+            training_env = training_env.unwrapped  # below SB3's VecEnv wrappers
         if isinstance(training_env, DummyVecEnv) and any(
             getattr(env.unwrapped, "shared_env", None) is self._view.shared_env for env in training_env.envs
         ):
