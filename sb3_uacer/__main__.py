@@ -59,11 +59,9 @@ QUICKSTART_CONFIG = {
 """UACER on QARL on the cheap adversarial Pendulum: small networks, 20 iterations of 1 episode per agent."""
 
 
-_at_least = experiment.at_least
-"""An argparse type: an integer >= its minimum (the video and sweep commands' too)."""
-_count = _at_least(1)
+_count = experiment.at_least(1)
 """Iterations, episodes, threads."""
-_seed = _at_least(0)
+_seed = experiment.at_least(0)
 """numpy's seeds."""
 
 
